@@ -152,6 +152,8 @@ const toml::node* Section::node(const std::string& key) const {
 std::string Section::where(const std::string& key) const {
     const toml::node* n =
         key.empty() ? static_cast<const toml::node*>(t_) : (t_ ? t_->get(key) : nullptr);
+    if (!n || !n->source().begin.line)
+        n = t_; // a missing key: the line of its table
     std::string w = cfg_->file();
     if (n && n->source().begin.line) {
         w += ':'; // two appends: GCC 12 warns falsely (-Wrestrict) on ":" + std::to_string()

@@ -14,6 +14,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+
 namespace sabo {
 
 template <class Kernel>
@@ -75,7 +77,10 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
             }
         }
     };
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cl.cells(), 16), body);
+    // 16 cells per task on large grids; small grids (a thin channel has a dozen cells) split down
+    // to one cell per task so that every thread gets work.
+    const std::size_t grain = std::clamp<std::size_t>(cl.cells() / 256, 1, 16);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cl.cells(), grain), body);
 }
 
 } // namespace sabo

@@ -14,7 +14,8 @@
 namespace sabo {
 
 namespace {
-const std::vector<std::string> kDefaultModules = {"sph", "boundary", "symplectic", "cfl", "probes"};
+const std::vector<std::string> kDefaultModules = {"sph", "boundary", "hbp", "symplectic", "cfl",
+                                                  "probes"};
 
 std::string hms(double s) {
     if (!std::isfinite(s) || s < 0)
@@ -37,6 +38,12 @@ double Simulation::param(const std::string& name) const {
     if (it == params_.end())
         throw Error("parameter '" + name + "' was not set by any module");
     return it->second;
+}
+
+DtLimit& Simulation::add_dt_limit(const std::string& term) {
+    if (!dt_limits_.emplace(term, DtLimit{}).second)
+        throw Error("time-step limit '" + term + "' is registered twice");
+    return dt_limits_.at(term);
 }
 
 void Simulation::read_engine_keys(Section root) {

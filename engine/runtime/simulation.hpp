@@ -13,6 +13,14 @@
 
 namespace sabo {
 
+/// A time-step limit that a module computes every half-step, before C_CFL is applied. The
+/// module's node declares writes(global_res("dt_limit.<term>")) and fills it; the CFL reduction
+/// reads every registered limit and names the term (and particle) that bound.
+struct DtLimit {
+    double dt = std::numeric_limits<double>::infinity();
+    std::uint64_t id = std::numeric_limits<std::uint64_t>::max(); ///< id of the limiting particle
+};
+
 struct RunOptions {
     std::filesystem::path out_dir;      ///< empty: out/<case name>
     std::vector<std::string> overrides; ///< --set key.path=value
@@ -63,6 +71,9 @@ public:
     /// Removes the particles for which drop(i) is true, keeping the others in order. For set-up
     /// only (resolve_overlaps); returns how many were removed.
     std::size_t remove_particles(const std::function<bool(Index)>& drop);
+    /// Registers a named time-step limit (call in configure()); the address stays valid.
+    DtLimit& add_dt_limit(const std::string& term);
+    const std::map<std::string, DtLimit>& dt_limits() const { return dt_limits_; }
     /// Interaction radius of the cell list; the largest asked for wins. Call in configure().
     void require_radius(double r) { radius_ = std::max(radius_, r); }
 
@@ -108,6 +119,7 @@ private:
     std::unique_ptr<SnapshotWriter> writer_;
     std::map<std::string, double> params_;
     std::map<std::string, double> globals_;
+    std::map<std::string, DtLimit> dt_limits_;
 
     std::string case_name_;
     std::filesystem::path out_dir_;

@@ -1,5 +1,6 @@
-// CFL reduction (PHYSICS.md §6): dt = C min(dt_f, dt_cv) over both half-steps; a dt below the
-// floor stops the run naming the particle and the limiting term.
+// CFL reduction (PHYSICS.md §6): dt = C min(dt_f, dt_cv, the limits other modules register)
+// over both half-steps; a dt below the floor stops the run naming the particle and the limiting
+// term. run.json says how often each term bound.
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 
@@ -26,7 +27,7 @@ class CflModule final : public Module {
 public:
     std::string name() const override { return "cfl"; }
     std::string description() const override {
-        return "variable time step: C_CFL min(sqrt(h/|a|), h/(c0 + max|mu|))";
+        return "variable time step: C_CFL min(sqrt(h/|a|), h/(c0 + max|mu|), registered limits)";
     }
 
     void configure(Simulation& sim, Section root) override {
@@ -35,6 +36,7 @@ public:
         if (!(cfl_ > 0 && cfl_ <= 1))
             s.fail("cfl", "must be in (0, 1]");
         floor_ratio_ = s.number("dt_floor_ratio", 1e-3);
+        sim.set_param("cfl", cfl_); // other modules' initial_dt() scale their limits by it
         h_ = sim.param("h");
         c0_ = sim.param("c0");
         g_ = sim.param("gravity_norm");
@@ -53,12 +55,30 @@ public:
         cv_ = d.field("cv", {.type = FieldType::f32, .sortable = false});
         kind_ = d.store().kind_field();
         // Ordered before integration: both only read accel and kind, so they overlap.
-        d.node("reduce", stage::kForces + 5)
-            .reads(field_res("accel"))
-            .reads(field_res("cv"))
-            .reads(field_res("kind"))
-            .writes(global_res("dt_next"))
-            .body = [this](NodeContext& c) { reduce(c); };
+        auto& n = d.node("reduce", stage::kForces + 5)
+                      .reads(field_res("accel"))
+                      .reads(field_res("cv"))
+                      .reads(field_res("kind"))
+                      .writes(global_res("dt_next"));
+        n.body = [this](NodeContext& c) { reduce(c); };
+        terms_ = {{"force", nullptr}, {"viscous_acoustic", nullptr}};
+        if (sim_)
+            for (const auto& [term, lim] : sim_->dt_limits()) {
+                n.reads(global_res("dt_limit." + term));
+                terms_.push_back({term, &lim});
+            }
+        bound_.assign(terms_.size(), 0);
+    }
+
+    void report(const Simulation&, toml::table& m) override {
+        toml::table by;
+        for (std::size_t t = 0; t < terms_.size(); ++t)
+            by.insert(terms_[t].first, bound_[t]);
+        m.insert("time_step",
+                 toml::table{{"cfl", cfl_},
+                             {"min_dt", std::isfinite(min_dt_) ? min_dt_ : 0.0},
+                             {"limited_by", std::move(by)},
+                             {"note", "half-steps in which each term gave the smallest dt"}});
     }
 
 private:
@@ -82,26 +102,44 @@ private:
                 return l;
             },
             Limit::min);
+        // Only id (never written during a step) is read here: position is being written by
+        // the integration node that runs alongside this one.
+        const auto& st = c.store();
+        std::size_t term = static_cast<std::size_t>(lim.term);
+        double raw = lim.dt;
+        std::uint64_t id = lim.index < st.size() ? st.get<std::uint64_t>(st.id_field())[lim.index]
+                                                 : std::numeric_limits<std::uint64_t>::max();
+        for (std::size_t t = 2; t < terms_.size(); ++t)
+            if (terms_[t].second->dt < raw) {
+                raw = terms_[t].second->dt;
+                id = terms_[t].second->id;
+                term = t;
+            }
+        if (!std::isfinite(raw))
+            return; // nothing limits (no fluid): dt_next keeps the current step
+        ++bound_[term];
         double& next = sim_->global("dt_next");
-        const double dt = cfl_ * lim.dt;
+        const double dt = cfl_ * raw;
         next = std::min(next, dt);
+        min_dt_ = std::min(min_dt_, dt);
         if (dt < floor_ratio_ * sim_->global("dt_initial")) {
-            // Only id (never written during a step) is read here: position is being written by
-            // the integration node that runs alongside this one.
-            const auto& st = c.store();
-            const auto id = st.get<std::uint64_t>(st.id_field())[lim.index];
-            throw Error(
-                "unstable run: time step " + std::to_string(dt) + " s fell below the floor " +
-                std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
-                " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
-                (lim.term == 0 ? "force term sqrt(h/|a|)"
-                               : "viscous-acoustic term h/(c0 + max|mu|)") +
-                " of particle id " + std::to_string(id) + " (find it by id in the last snapshot)");
+            static const char* kOwn[] = {"force term sqrt(h/|a|)",
+                                         "viscous-acoustic term h/(c0 + max|mu|)"};
+            throw Error("unstable run: time step " + std::to_string(dt) +
+                        " s fell below the floor " +
+                        std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
+                        " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
+                        (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
+                        " of particle id " + std::to_string(id) +
+                        " (find it by id in the last snapshot)");
         }
     }
 
     Simulation* sim_ = nullptr;
     double cfl_ = 0.2, floor_ratio_ = 1e-3, h_ = 1, c0_ = 1, g_ = 0;
+    double min_dt_ = kInf;
+    std::vector<std::pair<std::string, const DtLimit*>> terms_; ///< own two first
+    std::vector<std::int64_t> bound_;                           ///< per term
     FieldId accel_ = 0, cv_ = 0, kind_ = 0;
 };
 

@@ -1,9 +1,12 @@
 // Gauges declared in the case ([[probe]]), sampled between steps into probes.csv:
 // height (free-surface elevation over a point), pressure and velocity (kernel-interpolated at a
-// point), front (farthest fluid particle near the floor along an axis).
+// point), front (farthest fluid particle near the floor along an axis), profile (mean fluid
+// velocity component in bins along an axis, e.g. across a channel).
 #include "module/registry.hpp"
 #include "neighbor/kernel.hpp"
 #include "runtime/simulation.hpp"
+
+#include <cstdio>
 
 namespace sabo {
 namespace {
@@ -13,6 +16,9 @@ struct Probe {
     Vec3d at = Vec3d::Zero();
     int axis = 0;
     double floor = 0, contact = 0;
+    int component = 0;          // profile: velocity component
+    double from = 0, to = 0;    // profile: binned range on `axis`
+    int bins = 0;
     double max_value = -std::numeric_limits<double>::infinity();
 };
 
@@ -20,7 +26,7 @@ class ProbesModule final : public Module {
 public:
     std::string name() const override { return "probes"; }
     std::string description() const override {
-        return "gauges: height, pressure, velocity at points; surge front";
+        return "gauges: height, pressure, velocity at points; surge front; velocity profile";
     }
 
     void configure(Simulation& sim, Section root) override {
@@ -30,8 +36,19 @@ public:
         for (auto& s : root.tables("probe")) {
             Probe p;
             p.name = s.string("name");
-            p.type = s.choice("type", {"height", "pressure", "velocity", "front"});
-            if (p.type == "front") {
+            p.type = s.choice("type", {"height", "pressure", "velocity", "front", "profile"});
+            if (p.type == "profile") {
+                p.axis = s.choice("axis", {"x", "y", "z"}, "z")[0] - 'x';
+                p.component = s.choice("component", {"x", "y", "z"}, "x")[0] - 'x';
+                p.from = s.number("from");
+                p.to = s.number("to");
+                if (!(p.to > p.from))
+                    s.fail("to", "must be greater than 'from'");
+                const auto bins = s.integer("bins");
+                if (bins < 1 || bins > 100000)
+                    s.fail("bins", "must be in [1, 100000]");
+                p.bins = static_cast<int>(bins);
+            } else if (p.type == "front") {
                 const auto ax = s.choice("axis", {"x", "y", "z"}, "x");
                 p.axis = ax[0] - 'x';
                 p.floor = s.number("floor", sim.domain().lo[2]);
@@ -61,6 +78,14 @@ public:
                 if (p.type == "velocity")
                     for (const char* c : {"_vx_m_s", "_vy_m_s", "_vz_m_s"})
                         cols.push_back(p.name + c);
+                if (p.type == "profile")
+                    for (int b = 0; b < p.bins; ++b) {
+                        // <name>_<axis><bin centre>_m_s, e.g. u_z-0.048750_m_s
+                        char c[64];
+                        std::snprintf(c, sizeof c, "_%c%+.6f_m_s", "xyz"[p.axis],
+                                      p.from + (b + 0.5) * (p.to - p.from) / p.bins);
+                        cols.push_back(p.name + c);
+                    }
             }
             csv_ = CsvWriter(sim.out_dir() / "probes.csv", cols);
         }
@@ -74,6 +99,29 @@ public:
         std::vector<double> row{sim.time()};
         constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
         for (auto& p : probes_) {
+            if (p.type == "profile") {
+                // Mean of the velocity component over the fluid particles in each bin (NaN
+                // for an empty bin); the maximum kept is the largest bin mean.
+                std::vector<double> sum(p.bins, 0.0);
+                std::vector<long> cnt(p.bins, 0);
+                const double w = (p.to - p.from) / p.bins;
+                for (std::size_t i = 0; i < st.size(); ++i) {
+                    if (kind[i] != kFluid)
+                        continue;
+                    const double u = (pos[i][p.axis] - p.from) / w;
+                    if (!(u >= 0 && u < p.bins))
+                        continue;
+                    const auto b = static_cast<std::size_t>(u);
+                    sum[b] += vel[i][p.component];
+                    ++cnt[b];
+                }
+                for (int b = 0; b < p.bins; ++b) {
+                    row.push_back(cnt[b] ? sum[b] / double(cnt[b]) : NAN);
+                    if (cnt[b])
+                        p.max_value = std::max(p.max_value, row.back());
+                }
+                continue;
+            }
             if (p.type == "front") {
                 double x = -std::numeric_limits<double>::infinity();
                 for (std::size_t i = 0; i < st.size(); ++i)

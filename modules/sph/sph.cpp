@@ -45,6 +45,10 @@ public:
         if (p_.delta == 0)
             p_.diffusion = SphParams::Diffusion::none;
         p_.gravity = s.vec3("gravity", Vec3d(0, 0, -9.81));
+        p_.g_hydro = p_.gravity;
+        for (int a = 0; a < 3; ++a)
+            if (sim.domain().periodic[a])
+                p_.g_hydro[a] = 0;
         rho_min_ = s.number("rho_min_ratio", 0.7);
         rho_max_ = s.number("rho_max_ratio", 1.3);
         if (!(rho_min_ > 0 && rho_min_ < 1))
@@ -69,10 +73,11 @@ public:
             fills_.push_back(fl);
         }
 
-        // c0 rule [choice]: coefsound * max(sqrt(|g| H_max), v_est), unless given.
+        // c0 rule [choice]: coefsound * max(sqrt(|g_h| H_max), v_est), unless given.
         double hmax = 0;
         const double g = p_.gravity.norm();
-        const Vec3d up = g > 0 ? Vec3d(-p_.gravity / g) : Vec3d(0, 0, 1);
+        const double gh = p_.g_hydro.norm();
+        const Vec3d up = gh > 0 ? Vec3d(-p_.g_hydro / gh) : Vec3d(0, 0, 1);
         for (const auto& fl : fills_)
             hmax = std::max(hmax, std::abs(up.dot(fl.hi - fl.lo)));
         const double v_est = s.number("v_est", 0.0);
@@ -81,7 +86,7 @@ public:
         const double coefsound = s.number("coefsound", 10.0);
         if (!(coefsound > 0))
             s.fail("coefsound", "must be > 0");
-        p_.c0 = s.has("c0") ? s.number("c0") : coefsound * std::max(std::sqrt(g * hmax), v_est);
+        p_.c0 = s.has("c0") ? s.number("c0") : coefsound * std::max(std::sqrt(gh * hmax), v_est);
         if (!(p_.c0 > 0))
             s.fail("c0", "could not be derived (no gravity, no fill, no v_est): set sph.c0");
         p_.B = p_.c0 * p_.c0 * p_.rho0 / p_.gamma;
@@ -160,8 +165,8 @@ public:
         auto rho = st.get<float>(rho_);
         const auto pos = st.positions();
         const auto kind = st.kinds();
-        const double g = p_.gravity.norm();
-        const Vec3d up = g > 0 ? Vec3d(-p_.gravity / g) : Vec3d(0, 0, 1);
+        const double g = p_.g_hydro.norm();
+        const Vec3d up = g > 0 ? Vec3d(-p_.g_hydro / g) : Vec3d(0, 0, 1);
         auto hydro = [&](double depth) {
             return static_cast<float>(
                 p_.rho0 *

@@ -14,6 +14,10 @@ struct SphParams {
     double delta = 0.1;
     enum class Diffusion { none, molteni, fourtakas } diffusion = Diffusion::fourtakas;
     Vec3d gravity{0, 0, -9.81};
+    /// The part of gravity that a hydrostatic pressure can balance: gravity without its
+    /// components along periodic axes (there it is a driving body force, as in a periodic
+    /// channel). Used by the hydrostatic initial density and by the Fourtakas correction.
+    Vec3d g_hydro{0, 0, -9.81};
     double eta2() const { return 0.01 * h * h; }
 };
 
@@ -52,11 +56,11 @@ inline void sph_pair(const SphParams& p, const WendlandC2& w, const Vec3d& dx, d
     if (j_fluid && p.diffusion != SphParams::Diffusion::none) {
         float drho_h = 0;
         if (p.diffusion == SphParams::Diffusion::fourtakas) {
-            // rho^H_ij = rho0 [(1 + x)^(1/gamma) - 1], x = rho0 (-g . r_ij) / B (= rho0 |g|
+            // rho^H_ij = rho0 [(1 + x)^(1/gamma) - 1], x = rho0 (-g_h . r_ij) / B (= rho0 |g|
             // (z_i - z_j) / B for g along -z), by its binomial series to x^4: within a support
             // |x| is at most about 2 gamma |g| h / c0^2 ~ 1e-2, so the truncation (~x^5) is
             // below float round-off and the pair loop avoids a pow() per pair.
-            const float x = static_cast<float>(-p.gravity.dot(dx) * p.rho0 / p.B);
+            const float x = static_cast<float>(-p.g_hydro.dot(dx) * p.rho0 / p.B);
             const float a = static_cast<float>(1.0 / p.gamma);
             const float series =
                 x * (a + x * (a * (a - 1) / 2 + x * (a * (a - 1) * (a - 2) / 6 +

@@ -32,4 +32,12 @@ attempt("fill_outside", base.replace("max = [0.2, 0.2, 0.3]", "max = [0.2, 0.2, 
 attempt("negative_dp", base.replace("dp = 0.02", "dp = -0.02"), r"negative_dp\.toml:\d+: key 'sph\.dp' must be > 0")
 attempt("bad_set", base, r"unknown key 'sph\.nonsense'", ["--set", "sph.nonsense=1"])
 attempt("syntax", base.replace("[domain]", "[domain"), r"syntax\.toml:\d+:\d+: ")
+# Rheology: the ideal yield-stress laws are unbounded at rest, a Coulomb base needs its
+# coefficient, and a key the law does not use is unknown.
+rheo = base.replace("[[fluid.box]]", "[fluid.rheology]\nmodel = \"bingham\"\nK = 1.0\ntau_y = 10.0\n\n[[fluid.box]]")
+attempt("bingham_no_cap", rheo, r"bingham_no_cap\.toml:\d+: key 'fluid\.rheology\.eta_max' is required by the ideal 'bingham' law")
+attempt("coulomb_no_mu", rheo.replace("tau_y = 10.0", "tau_y = 10.0\neta_max = 50.0"),
+        r"coulomb_no_mu\.toml:\d+: key 'boundary\.mu_base' .*required", ["--set", "boundary.basal=coulomb"])
+attempt("newtonian_with_m", rheo.replace('"bingham"', '"newtonian"').replace("tau_y = 10.0", "m = 10.0"),
+        r"newtonian_with_m\.toml:\d+: unknown key 'fluid\.rheology\.m'")
 c.done()

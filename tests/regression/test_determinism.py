@@ -1,5 +1,6 @@
 """Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1 and 2 threads,
-and with the graph and the staged executor."""
+and with the graph and the staged executor; so does the debris column with the hbp module
+(pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms)."""
 import h5py
 import numpy as np
 
@@ -7,10 +8,22 @@ from common import Checks, case, out_dir, run
 
 c = Checks()
 # dp 0.03 (the default) keeps the three runs short; determinism does not depend on resolution.
-args = ["run", case("dambreak"), "--steps", "200", "--quiet", "--set", "sph.dp=0.03", "--set", "case.output_interval=0.02"]
+dambreak = ["run", case("dambreak"), "--steps", "200", "--quiet", "--set", "sph.dp=0.03",
+            "--set", "case.output_interval=0.02"]
+# The debris column at dp 0.04 for 150 steps: the cap, the yield stress and the Coulomb base
+# all act from the first steps (the column starts to slump at once).
+debris = ["run", case("debris_collapse"), "--steps", "150", "--quiet", "--set", "sph.dp=0.04",
+          "--set", "case.output_interval=0.005", "--set", "boundary.basal=coulomb",
+          "--set", "boundary.mu_base=0.4"]
+stress = ["--set", "fluid.rheology.form=stress"]
 runs = {}
-for label, extra in (("t1_graph", ["--threads", "1"]), ("t2_graph", ["--threads", "2"]),
-                     ("t2_staged", ["--threads", "2", "--executor", "staged"])):
+for label, args, extra in (
+        ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
+        ("t2_staged", dambreak, ["--threads", "2", "--executor", "staged"]),
+        ("hbp_t1_graph", debris, ["--threads", "1"]), ("hbp_t2_graph", debris, ["--threads", "2"]),
+        ("hbp_t2_staged", debris, ["--threads", "2", "--executor", "staged"]),
+        ("hbps_t1_graph", debris + stress, ["--threads", "1"]),
+        ("hbps_t2_graph", debris + stress, ["--threads", "2"])):
     d = out_dir("determinism_" + label)
     run(args + ["--out", d] + extra)
     runs[label] = d
@@ -22,14 +35,18 @@ def snapshot(d, k):
 
 
 import glob
-n = len(glob.glob(runs["t1_graph"] + "/particles_*.h5"))
-c.check(n >= 3, f"{n} snapshots to compare")
-for other in ("t2_graph", "t2_staged"):
-    same = True
-    for k in range(n):
-        a, ta = snapshot(runs["t1_graph"], k)
-        b, tb = snapshot(runs[other], k)
-        same &= ta == tb and a.keys() == b.keys() and all(
-            a[x].dtype == b[x].dtype and np.array_equal(a[x].view(np.uint8), b[x].view(np.uint8)) for x in a)
-    c.check(same, f"t1_graph and {other}: all {n} snapshots bitwise identical")
+for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
+                     ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
+                     ("hbps_t1_graph", ("hbps_t2_graph",))):
+    n = len(glob.glob(runs[base] + "/particles_*.h5"))
+    c.check(n >= 3, f"{base}: {n} snapshots to compare")
+    for other in others:
+        same = True
+        for k in range(n):
+            a, ta = snapshot(runs[base], k)
+            b, tb = snapshot(runs[other], k)
+            same &= ta == tb and a.keys() == b.keys() and all(
+                a[x].dtype == b[x].dtype and np.array_equal(a[x].view(np.uint8), b[x].view(np.uint8))
+                for x in a)
+        c.check(same, f"{base} and {other}: all {n} snapshots bitwise identical")
 c.done()

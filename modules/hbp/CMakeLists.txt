@@ -1,0 +1,1 @@
+sabo_module(NAME hbp SOURCES hbp.cpp)

@@ -1,0 +1,450 @@
+// The hbp module (PHYSICS.md §2 basal treatment, §3): Herschel-Bulkley-Papanastasiou viscous
+// forces with a Mohr-Coulomb yield stress. Two nodes:
+//   hbp.strain_rate  velocity gradient (ghost velocities at walls), |gd|, eta per particle, and
+//                    the viscous time-step limit 0.125 h^2 / max(eta / rho);
+//   hbp.forces       the viscous acceleration (Morris form, or the stress divergence), accumulated
+//                    into accel like the other force nodes.
+// Enabled by a [fluid.rheology] table; without one the module adds nothing to the step.
+#include "hbp/rheology.hpp"
+
+#include "core/log.hpp"
+#include "module/registry.hpp"
+#include "neighbor/kernel.hpp"
+#include "neighbor/pair_loop.hpp"
+#include "runtime/simulation.hpp"
+
+#include <tbb/parallel_reduce.h>
+
+#include <numbers>
+
+namespace sabo {
+namespace {
+
+constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
+
+enum class Basal { noslip, freeslip, coulomb };
+enum class Form { morris, stress };
+
+const char* basal_name(Basal b) {
+    return b == Basal::noslip ? "noslip" : b == Basal::freeslip ? "freeslip" : "coulomb";
+}
+
+class HbpModule final : public Module {
+public:
+    std::string name() const override { return "hbp"; }
+    std::string description() const override {
+        return "Herschel-Bulkley-Papanastasiou viscosity with Mohr-Coulomb yield stress; "
+               "Morris or stress-divergence viscous force; basal noslip/freeslip/coulomb";
+    }
+
+    void configure(Simulation& sim, Section root) override {
+        Section fluid = root.table("fluid");
+        active_ = fluid.has("rheology");
+        if (!active_)
+            return;
+        Section s = fluid.table("rheology");
+        const auto model =
+            s.choice("model", {"newtonian", "bingham", "herschel_bulkley", "hbp"}, "hbp");
+        using M = Rheology::Model;
+        r_.model = model == "newtonian"   ? M::newtonian
+                   : model == "bingham"   ? M::bingham
+                   : model == "herschel_bulkley" ? M::herschel_bulkley
+                                                 : M::hbp;
+        r_.K = s.number("K");
+        if (!(r_.K >= 0))
+            s.fail("K", "must be >= 0");
+        if (r_.model == M::herschel_bulkley || r_.model == M::hbp) {
+            r_.n = s.number("n", 1.0);
+            if (!(r_.n > 0))
+                s.fail("n", "must be > 0");
+        }
+        if (r_.model == M::hbp) {
+            r_.m = s.number("m");
+            if (!(r_.m > 0))
+                s.fail("m", "must be > 0");
+        }
+        if (r_.model != M::newtonian) {
+            if (s.has("tau_y") && (s.has("coh") || s.has("phi_deg")))
+                s.fail("tau_y", "give either tau_y or coh and phi_deg, not both");
+            if (s.has("tau_y")) {
+                r_.coh = s.number("tau_y");
+                if (!(r_.coh >= 0))
+                    s.fail("tau_y", "must be >= 0");
+            } else {
+                r_.coh = s.number("coh", 0.0);
+                if (!(r_.coh >= 0))
+                    s.fail("coh", "must be >= 0");
+                const double phi = s.number("phi_deg", 0.0);
+                if (!(phi >= 0 && phi < 90))
+                    s.fail("phi_deg", "must be in [0, 90)");
+                r_.tan_phi = std::tan(phi * std::numbers::pi / 180.0);
+                r_.lambda_p = s.number("lambda_p", 1.0);
+                if (!(r_.lambda_p >= 0 && r_.lambda_p <= 1))
+                    s.fail("lambda_p", "must be in [0, 1]");
+            }
+        }
+        if (s.has("eta_max")) {
+            r_.eta_max = s.number("eta_max");
+            if (!(r_.eta_max > 0))
+                s.fail("eta_max", "must be > 0");
+        }
+        const bool ideal_yield = (r_.model == M::bingham || r_.model == M::herschel_bulkley) &&
+                                 (r_.coh > 0 || r_.tan_phi > 0);
+        if ((ideal_yield || (r_.model == M::herschel_bulkley && r_.n < 1)) &&
+            !std::isfinite(r_.eta_max))
+            s.fail("eta_max", "is required by the ideal '" + model +
+                                  "' law, whose viscosity is unbounded at rest (or use "
+                                  "model = \"hbp\")");
+        form_ = s.choice("form", {"morris", "stress"}, "morris") == "stress" ? Form::stress
+                                                                              : Form::morris;
+        Section b = root.table("boundary");
+        const auto basal = b.choice("basal", {"noslip", "freeslip", "coulomb"}, "noslip");
+        basal_ = basal == "noslip"     ? Basal::noslip
+                 : basal == "freeslip" ? Basal::freeslip
+                                       : Basal::coulomb;
+        if (basal_ == Basal::coulomb) {
+            mu_base_ = b.number("mu_base");
+            if (!(mu_base_ >= 0))
+                b.fail("mu_base", "must be >= 0");
+        }
+        h_ = sim.param("h");
+        mass_ = sim.param("mass");
+        kernel_ = WendlandC2(h_);
+        limit_ = &sim.add_dt_limit("viscous");
+        sim_ = &sim;
+    }
+
+    void declare(Declarations& d) override {
+        if (!active_)
+            return;
+        viscosity_ = d.field("viscosity", {.type = FieldType::f32,
+                                           .kinds = kind_bit(Kind::fluid),
+                                           .output = true});
+        shear_rate_ = d.field("shear_rate", {.type = FieldType::f32,
+                                             .kinds = kind_bit(Kind::fluid),
+                                             .output = true});
+        velocity_ = d.field("velocity", {.type = FieldType::vec3f, .state = true, .output = true});
+        rho_ = d.field(
+            "rho",
+            {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
+        pressure_ = d.field("pressure", {.type = FieldType::f32, .state = true, .output = true});
+        accel_ = d.field("accel", {.type = FieldType::vec3f, .sortable = false});
+        pos_ = d.store().position_field();
+        kind_ = d.store().kind_field();
+        id_ = d.store().id_field();
+
+        auto& sr = d.node("strain_rate", stage::kRates)
+                       .reads(struct_res("cell_list"))
+                       .reads(field_res("position"))
+                       .reads(field_res("kind"))
+                       .reads(field_res("velocity"))
+                       .reads(field_res("rho"))
+                       .writes(field_res("viscosity"))
+                       .writes(field_res("shear_rate"))
+                       .writes(global_res("dt_limit.viscous"));
+        // Only a pressure-dependent yield stress waits for the EOS.
+        if (r_.pressure_dependent())
+            sr.reads(field_res("pressure"));
+        if (form_ == Form::stress)
+            sr.writes(struct_res("hbp.stress"));
+        sr.body = [this](NodeContext& c) { strain_rate(c); };
+
+        auto& f = d.node("forces", stage::kForces)
+                      .reads(struct_res("cell_list"))
+                      .reads(field_res("position"))
+                      .reads(field_res("kind"))
+                      .reads(field_res("velocity"))
+                      .reads(field_res("rho"))
+                      .reads(field_res("viscosity"))
+                      .accumulates(field_res("accel"));
+        if (basal_ == Basal::coulomb)
+            f.reads(field_res("pressure"));
+        if (form_ == Form::stress)
+            f.reads(struct_res("hbp.stress"));
+        f.body = [this](NodeContext& c) { forces(c); };
+    }
+
+    void initialize(Simulation& sim) override {
+        if (!active_)
+            return;
+        auto& st = sim.store();
+        auto eta = st.get<float>(viscosity_);
+        std::fill(eta.begin(), eta.end(), 0.0f);
+        auto gd = st.get<float>(shear_rate_);
+        std::fill(gd.begin(), gd.end(), 0.0f);
+        log::info("hbp: model {}, K {} Pa s^n, n {}, {}tau_y = {} + {} max(p,0) tan({:.4g} deg), "
+                  "eta_max {}, {} form, basal {}",
+                  model_name(), r_.K, r_.n,
+                  r_.model == Rheology::Model::hbp ? "m " + std::to_string(r_.m) + " s, " : "",
+                  r_.coh, r_.lambda_p, std::atan(r_.tan_phi) * 180 / std::numbers::pi,
+                  std::isfinite(r_.eta_max) ? std::to_string(r_.eta_max) : "none",
+                  form_ == Form::morris ? "Morris" : "stress-divergence", basal_name(basal_));
+    }
+
+    /// The first step starts from rest (|gd| = 0), where the viscosity is largest.
+    double initial_dt(const Simulation& sim) const override {
+        if (!active_)
+            return Module::initial_dt(sim);
+        const auto& st = sim.store();
+        const auto kind = st.kinds();
+        const auto rho = st.get<float>(rho_);
+        const auto p = st.get<float>(pressure_);
+        double nu = 0;
+        for (std::size_t i = 0; i < st.size(); ++i)
+            if (kind[i] == kFluid)
+                nu = std::max(nu, r_.rest_viscosity(r_.yield_stress(p[i])) / rho[i]);
+        return nu > 0 ? sim.param("cfl") * 0.125 * h_ * h_ / nu : Module::initial_dt(sim);
+    }
+
+    void report(const Simulation&, toml::table& m) override {
+        if (!active_)
+            return;
+        toml::table t{{"model", model_name()},
+                      {"K", r_.K},
+                      {"n", r_.n},
+                      {"form", form_ == Form::morris ? "morris" : "stress"},
+                      {"basal", basal_name(basal_)},
+                      {"max_viscosity", max_eta_}};
+        if (r_.model == Rheology::Model::hbp)
+            t.insert("m", r_.m);
+        if (r_.model != Rheology::Model::newtonian) {
+            t.insert("coh", r_.coh);
+            t.insert("phi_deg", std::atan(r_.tan_phi) * 180 / std::numbers::pi);
+            t.insert("lambda_p", r_.lambda_p);
+        }
+        if (basal_ == Basal::coulomb)
+            t.insert("mu_base", mu_base_);
+        if (std::isfinite(r_.eta_max)) {
+            t.insert("eta_max", r_.eta_max);
+            t.insert("eta_max_bound",
+                     toml::table{{"evaluations", capped_evals_},
+                                 {"fraction", fluid_evals_ > 0 ? double(capped_evals_) /
+                                                                     double(fluid_evals_)
+                                                               : 0.0},
+                                 {"half_steps", capped_steps_},
+                                 {"note", "particle evaluations (and half-steps with at least "
+                                          "one) where the cap eta_max bound"}});
+        }
+        m.insert("rheology", std::move(t));
+    }
+
+private:
+    std::string model_name() const {
+        static const char* kNames[] = {"newtonian", "bingham", "herschel_bulkley", "hbp"};
+        return kNames[static_cast<int>(r_.model)];
+    }
+
+    /// Neighbour j's velocity as particle i sees it: fluid as is, walls (boundary or block
+    /// particles) by the ghost velocity 2 v_wall - v_i of the no-slip treatment.
+    static Vec3f seen_velocity(bool j_fluid, const Vec3f& vi, const Vec3f& vj) {
+        return j_fluid ? vj : Vec3f(2.0f * vj - vi);
+    }
+
+    struct StrainKernel {
+        const HbpModule& m;
+        std::span<const std::uint8_t> kind;
+        std::span<const Vec3f> vel;
+        std::span<const float> rho, pres;
+        std::span<float> eta, gd;
+        std::span<Sym6> stress; ///< empty for the Morris form
+        float support2;
+        using Acc = Mat3f;
+        bool active(Index i) const { return kind[i] == kFluid; }
+        bool fluid_only(Index) const { return m.basal_ == Basal::freeslip; }
+        void begin(Index, Acc& a) const { a.setZero(); }
+        void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
+            const float r2f = static_cast<float>(r2);
+            if (r2f >= support2)
+                return;
+            const bool fj = kind[j] == kFluid;
+            // (grad v)_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij, grad_i W_ij = F r_ij
+            const float VjF =
+                static_cast<float>(m.mass_) / rho[j] * m.kernel_.grad_factor(std::sqrt(r2f));
+            add_gradient_term(a, VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i],
+                              dx.cast<float>());
+        }
+        void end(Index i, const Acc& grad) const {
+            const float g = shear_rate(grad);
+            const double tau_y = m.r_.yield_stress(pres.empty() ? 0.0 : double(pres[i]));
+            const float e = static_cast<float>(m.r_.viscosity(g, tau_y));
+            gd[i] = g;
+            eta[i] = e;
+            if (!stress.empty())
+                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(grad));
+        }
+    };
+
+    struct Stats {
+        double nu = 0;  ///< max eta / rho (non-finite counts as the largest double)
+        double eta = 0; ///< max eta
+        std::size_t index = std::numeric_limits<std::size_t>::max(); ///< of max eta / rho
+        std::int64_t capped = 0, fluid = 0;
+        static Stats join(const Stats& a, const Stats& b) {
+            Stats s = (a.nu > b.nu || (a.nu == b.nu && a.index < b.index)) ? a : b;
+            s.eta = std::max(a.eta, b.eta);
+            s.capped = a.capped + b.capped;
+            s.fluid = a.fluid + b.fluid;
+            return s;
+        }
+    };
+
+    void strain_rate(NodeContext& c) {
+        const std::size_t n = c.size();
+        if (form_ == Form::stress && stress_.size() < n)
+            stress_.resize(n); // grows only when the particle count grows (never in a run)
+        const auto kind = c.read<std::uint8_t>(kind_);
+        StrainKernel k{*this,
+                       kind,
+                       c.read<Vec3f>(velocity_),
+                       c.read<float>(rho_),
+                       r_.pressure_dependent() ? c.read<float>(pressure_)
+                                               : std::span<const float>{},
+                       c.write<float>(viscosity_),
+                       c.write<float>(shear_rate_),
+                       form_ == Form::stress ? std::span<Sym6>(stress_.data(), n)
+                                             : std::span<Sym6>{},
+                       static_cast<float>(kernel_.support() * kernel_.support())};
+        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+
+        // Viscous limit and cap statistics, in a reduction whose result does not depend on
+        // the partition (max with index tie-break, integer counts).
+        const auto eta = c.read<float>(viscosity_);
+        const auto rho = c.read<float>(rho_);
+        const float cap = static_cast<float>(r_.eta_max);
+        const Stats s = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, n, 4096), Stats{},
+            [&](const tbb::blocked_range<std::size_t>& r, Stats st) {
+                for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                    if (kind[i] != kFluid)
+                        continue;
+                    ++st.fluid;
+                    st.capped += eta[i] >= cap;
+                    double nu = double(eta[i]) / double(rho[i]);
+                    if (!std::isfinite(nu))
+                        nu = std::numeric_limits<double>::max();
+                    if (nu > st.nu) { // ascending i: the first of equal ones stays
+                        st.nu = nu;
+                        st.index = i;
+                    }
+                    st.eta = std::max(st.eta, double(eta[i]));
+                }
+                return st;
+            },
+            Stats::join);
+        limit_->dt = s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
+        limit_->id = s.index < n ? c.store().get<std::uint64_t>(id_)[s.index]
+                                 : std::numeric_limits<std::uint64_t>::max();
+        fluid_evals_ += s.fluid;
+        capped_evals_ += s.capped;
+        capped_steps_ += s.capped > 0;
+        max_eta_ = std::max(max_eta_, s.eta);
+    }
+
+    /// Viscous acceleration of fluid particle i; wall terms are kept apart for the Coulomb base.
+    struct ForceAcc {
+        Vec3f visc, wall, wall_normal;
+    };
+
+    template <Form F> struct ForceKernel {
+        const HbpModule& m;
+        std::span<const std::uint8_t> kind;
+        std::span<const Vec3f> vel;
+        std::span<const float> rho, pres, eta;
+        std::span<const Sym6> stress;
+        std::span<Vec3f> accel;
+        float support2, eta2, mass;
+        using Acc = ForceAcc;
+        bool active(Index i) const { return kind[i] == kFluid; }
+        bool fluid_only(Index) const { return m.basal_ == Basal::freeslip; }
+        void begin(Index, Acc& a) const { a = {Vec3f::Zero(), Vec3f::Zero(), Vec3f::Zero()}; }
+        void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
+            const float r2f = static_cast<float>(r2);
+            if (r2f >= support2)
+                return;
+            const bool fj = kind[j] == kFluid;
+            const float Fw = m.kernel_.grad_factor(std::sqrt(r2f)); // grad_i W_ij = Fw r_ij
+            Vec3f f;
+            if constexpr (F == Form::morris) {
+                // m_j (eta_i + eta_j) / (rho_i rho_j) (r_ij . grad W) / (r^2 + eta^2) v_ij;
+                // a wall neighbour carries eta_i and the ghost velocity.
+                f = morris_term(mass, eta[i], fj ? eta[j] : eta[i], rho[i], rho[j], Fw, r2f, eta2,
+                                vel[i] - seen_velocity(fj, vel[i], vel[j]));
+            } else {
+                // m_j (tau_i / rho_i^2 + tau_j / rho_j^2) . grad W; a wall neighbour carries
+                // tau_i (the stress continued into the wall).
+                f = stress_term(mass, stress[i], fj ? stress[j] : stress[i], rho[i], rho[j], Fw,
+                                dx.cast<float>());
+            }
+            if (fj) {
+                a.visc += f;
+            } else {
+                a.wall += f;
+                if (m.basal_ == Basal::coulomb) // the wall's pressure force on i
+                    a.wall_normal -= (mass * (pres[i] + pres[j]) / (rho[i] * rho[j]) * Fw) *
+                                     dx.cast<float>();
+            }
+        }
+        void end(Index i, const Acc& a) const {
+            Vec3f wall = a.wall;
+            if (m.basal_ == Basal::coulomb) {
+                // Coulomb base: the tangential wall traction is at most mu_base times the
+                // normal one; the fluid slips over the base beyond that.
+                const float pn = a.wall_normal.norm();
+                if (pn > 0) {
+                    const Vec3f nrm = a.wall_normal / pn;
+                    const Vec3f normal = nrm.dot(wall) * nrm;
+                    const Vec3f tang = wall - normal;
+                    const float t = tang.norm();
+                    const float lim = static_cast<float>(m.mu_base_) * pn;
+                    wall = normal + (t > lim ? Vec3f(tang * (lim / t)) : tang);
+                } else {
+                    wall.setZero(); // no contact pressure, no friction
+                }
+            }
+            accel[i] += a.visc + wall;
+        }
+    };
+
+    void forces(NodeContext& c) {
+        auto run = [&](auto kernel) { gather(sim_->cells(), c.read<Vec3d>(pos_), kernel); };
+        const float support2 = static_cast<float>(kernel_.support() * kernel_.support());
+        const float eta2 = static_cast<float>(0.01 * h_ * h_);
+        const auto kind = c.read<std::uint8_t>(kind_);
+        const auto vel = c.read<Vec3f>(velocity_);
+        const auto rho = c.read<float>(rho_);
+        const auto pres =
+            basal_ == Basal::coulomb ? c.read<float>(pressure_) : std::span<const float>{};
+        const auto eta = c.read<float>(viscosity_);
+        auto accel = c.accum<Vec3f>(accel_);
+        const float mass = static_cast<float>(mass_);
+        if (form_ == Form::morris)
+            run(ForceKernel<Form::morris>{*this, kind, vel, rho, pres, eta, {}, accel, support2,
+                                          eta2, mass});
+        else
+            run(ForceKernel<Form::stress>{*this, kind, vel, rho, pres, eta,
+                                          std::span<const Sym6>(stress_.data(), c.size()), accel,
+                                          support2, eta2, mass});
+    }
+
+    bool active_ = true; // `sabo modules` (no case) lists the nodes
+    Rheology r_;
+    Form form_ = Form::morris;
+    Basal basal_ = Basal::noslip;
+    double mu_base_ = 0, h_ = 1, mass_ = 1;
+    WendlandC2 kernel_;
+    Simulation* sim_ = nullptr;
+    DtLimit* limit_ = nullptr;
+    std::vector<Sym6> stress_;
+    FieldId viscosity_ = 0, shear_rate_ = 0, velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0,
+            pos_ = 0, kind_ = 0, id_ = 0;
+    std::int64_t fluid_evals_ = 0, capped_evals_ = 0, capped_steps_ = 0;
+    double max_eta_ = 0;
+};
+
+} // namespace
+
+void register_module_hbp(Registry& r) {
+    r.add("hbp", [] { return std::make_unique<HbpModule>(); });
+}
+
+} // namespace sabo

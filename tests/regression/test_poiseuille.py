@@ -1,0 +1,145 @@
+"""Plane Poiseuille flow with the hbp module (PHYSICS.md §3, §8; issue "HBP rheology module").
+
+- Newtonian at H/dp = 20: the steady profile against tests/data/poiseuille_reference.csv and the
+  transient series (Morris et al. 1997) at three times before steady state, L2 error <= 3 % of
+  the centreline velocity (the acceptance bound), and the profile plot.
+- hbp with tau_y = 0, n = 1 gives the Newtonian run's state to the bit.
+- Yield-stress laws (coarse variant, H/dp = 10: at H/dp = 20 the eta_max-bound steps take tens
+  of minutes, see bench/RESULTS.md "Validation runs"): Bingham tau_y = 10 Pa regularised with
+  m = 100 and m = 10, Herschel-Bulkley n = 1.5 with m = 10, each against its HBP-regularised
+  column and the ideal one, L2 <= 3 %, and a plug half-width within 2 dp of tau_y / G.
+"""
+import glob
+import os
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+
+from common import ROOT, Checks, case, data, out_dir, run, run_json
+
+sys.path.insert(0, os.path.join(ROOT, "cases", "poiseuille"))
+from plot import read_profile, transient_newtonian  # noqa: E402
+
+G, H, K, TAU_Y = 1000.0, 0.05, 1.0, 10.0
+RHO0, GX = 100.0, 10.0
+
+with open(data("poiseuille_reference.csv")) as f:
+    lines = [ln for ln in f if not ln.startswith("#")]
+cols = lines[0].strip().split(",")
+ref = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+
+
+def ref_at(col, z):
+    """The reference column at the bin centres z (the reference is tabulated on |y|/H)."""
+    return np.interp(np.abs(z) / H, ref[:, 0], ref[:, cols.index(col)])
+
+
+def l2(u, z, col):
+    """RMS difference over the profile bins, relative to the reference centreline velocity."""
+    r = ref_at(col, z)
+    return float(np.sqrt(np.mean((u - r) ** 2)) / ref[0, cols.index(col)])
+
+
+def last_snapshot(d):
+    return sorted(glob.glob(os.path.join(d, "particles_*.h5")))[-1]
+
+
+c = Checks()
+
+# --- Newtonian, H/dp = 20: steady and transient -------------------------------------------
+d = out_dir("poiseuille_newtonian")
+run(["run", case("poiseuille"), "--out", d, "--quiet"])
+t, z, u = read_profile(d)
+c.check(len(z) == 40, f"profile has 40 bins (H/dp = 20), got {len(z)}")
+e = l2(u[-1], z, "newtonian")
+# 3 %: the acceptance bound. Reached steady state: the slowest mode has decayed by
+# exp(-pi^2 nu t / L^2) = exp(-6.9) at t = 0.7 s.
+c.check(e <= 0.03, f"Newtonian steady profile at t = {t[-1]:.2f} s: L2 error {100 * e:.2f} % <= 3 %")
+for ti in (0.02, 0.05, 0.1):
+    k = int(np.argmin(np.abs(t - ti)))
+    us = transient_newtonian(GX, K / RHO0, 2 * H, z + H, t[k])
+    et = float(np.sqrt(np.mean((u[k] - us) ** 2)) / us.max())
+    c.check(et <= 0.03, f"transient at t = {t[k]:.3f} s: L2 error {100 * et:.2f} % of the "
+                        f"series' centreline {us.max():.3f} m/s <= 3 %")
+r = run_json(d)
+c.check(r["metrics"]["rheology"]["model"] == "newtonian"
+        and r["metrics"]["rheology"]["basal"] == "noslip",
+        "run.json names the law and the basal treatment")
+c.check(r["metrics"]["time_step"]["limited_by"]["viscous"] > 0,
+        "the viscous limit joins the CFL reduction (it bounds dt here)")
+with h5py.File(last_snapshot(d)) as f:
+    kind = f["kind"][:]
+    eta = f["viscosity"][:]
+c.check(np.all(eta[kind == 0] == np.float32(K)), "snapshots carry viscosity = K for the fluid")
+p = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "cases", "poiseuille", "plot.py"), d],
+                   capture_output=True, text=True)
+png = os.path.join(d, "plots", "profile.png")
+c.check(p.returncode == 0 and os.path.getsize(png) > 10000,
+        f"plot.py wrote {png} ({os.path.getsize(png) if os.path.exists(png) else 0} bytes)")
+
+# --- hbp(tau_y = 0, n = 1) is Newtonian to the bit ----------------------------------------
+snaps = {}
+for label, sets in (("newtonian", []),
+                    ("hbp", ["--set", "fluid.rheology.model=hbp", "--set", "fluid.rheology.n=1",
+                             "--set", "fluid.rheology.m=100", "--set", "fluid.rheology.tau_y=0"])):
+    dd = out_dir(f"poiseuille_bits_{label}")
+    run(["run", case("poiseuille"), "--out", dd, "--quiet", "--end-time", "0.005"] + sets)
+    with h5py.File(last_snapshot(dd)) as f:
+        snaps[label] = {k: f[k][:] for k in ("id", "position", "velocity", "density", "viscosity")}
+same = all(np.array_equal(snaps["newtonian"][k], snaps["hbp"][k]) for k in snaps["hbp"])
+c.check(same, "hbp with tau_y = 0, n = 1: state after 0.005 s bitwise equal to newtonian")
+
+# --- yield-stress laws, coarse (H/dp = 10), two runs at a time on one thread each -----------
+law = ["--set", "fluid.rheology.model=hbp", "--set", f"fluid.rheology.tau_y={TAU_Y}",
+       "--set", "fluid.rheology.eta_max=10"]
+runs = [  # label, extra keys, reference columns, end time (steady by then, see the note below)
+    ("bingham_m100", law + ["--set", "fluid.rheology.m=100"], ["bingham_hbp_m100", "bingham_ideal"],
+     0.7),
+    ("bingham_m10", law + ["--set", "fluid.rheology.m=10"], ["bingham_hbp_m10", "bingham_ideal"],
+     0.7),
+    ("hb_m10", law + ["--set", "fluid.rheology.m=10", "--set", "fluid.rheology.n=1.5"],
+     ["hb_n1.5_hbp_m10", "hb_n1.5_ideal"], 0.3),
+]
+# Steady by the end time: the centreline speed approaches its limit geometrically (ratio about
+# 0.4 per 0.1 s for Bingham, far less for Herschel-Bulkley), so a change below 0.5 % over the
+# last 0.1 s (checked below) leaves less than 0.35 % to go, small against the 3 % bound.
+dirs = {label: out_dir(f"poiseuille_{label}") for label, *_ in runs}
+pending = list(runs)
+active = []
+while pending or active:  # two runs at a time, one thread each
+    while pending and len(active) < 2:
+        label, sets, _, end = pending.pop(0)
+        active.append(subprocess.Popen(
+            [os.environ.get("SABO", "sabo"), "run", case("poiseuille", "coarse.toml"), "--out",
+             dirs[label], "--quiet", "--threads", "1", "--end-time", str(end)] + sets,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    active[0].wait()
+    active = [q for q in active if q.poll() is None]
+dp = 0.005
+for label, _, columns, _ in runs:
+    t, z, u = read_profile(dirs[label])
+    k = int(np.argmin(np.abs(t - (t[-1] - 0.1))))
+    drift = abs(u[-1].max() - u[k].max()) / u[-1].max()
+    c.check(drift < 5e-3, f"{label}: steady (centreline changed {100 * drift:.2f} % in the last 0.1 s)")
+    for col in columns:
+        e = l2(u[-1], z, col)
+        # 3 %: the acceptance bound. The cap eta_max = 10 Pa s alone moves the profile by at most
+        # 0.7 % (steady solution of the capped law, computed by plot.steady_profile).
+        c.check(e <= 0.03, f"{label} at t = {t[-1]:.2f} s vs {col}: L2 error {100 * e:.2f} % <= 3 %")
+    # Plug: the fluid layers whose mean shear rate is below 1 1/s (the ideal law reaches 1 1/s
+    # 1e-3 m = 0.2 dp outside its yield surface y0 = tau_y / G).
+    with h5py.File(last_snapshot(dirs[label])) as f:
+        kind = f["kind"][:]
+        zf = f["position"][:, 2][kind == 0]
+        gd = f["shear_rate"][:][kind == 0]
+    layers = np.round((zf + H) / dp - 0.5).astype(int)
+    zc = (np.arange(20) + 0.5) * dp - H
+    mean_gd = np.array([gd[layers == k].mean() for k in range(20)])
+    plug = np.abs(zc[mean_gd < 1.0])
+    half = plug.max() + 0.5 * dp if len(plug) else 0.0
+    y0 = TAU_Y / G
+    c.check(abs(half - y0) <= 2 * dp,
+            f"{label}: plug half-width {half:.4f} m within 2 dp of tau_y / G = {y0:.4f} m")
+c.done()
