@@ -364,16 +364,17 @@ private:
             const bool fj = kind[j] == kFluid;
             const float Fw = m.kernel_.grad_factor(std::sqrt(r2f)); // grad_i W_ij = Fw r_ij
             Vec3f f;
-            if constexpr (F == Form::morris) {
+            if (F == Form::morris || !fj) {
                 // m_j (eta_i + eta_j) / (rho_i rho_j) (r_ij . grad W) / (r^2 + eta^2) v_ij;
-                // a wall neighbour carries eta_i and the ghost velocity.
+                // a wall neighbour carries eta_i and the ghost velocity. The stress form uses
+                // this term for walls as well: the no-slip traction comes from the ghost
+                // velocity (continuing the fluid's stress into the wall instead would miss the
+                // stress rise towards the wall and overestimate the flow by 5 % at H/dp = 10).
                 f = morris_term(mass, eta[i], fj ? eta[j] : eta[i], rho[i], rho[j], Fw, r2f, eta2,
                                 vel[i] - seen_velocity(fj, vel[i], vel[j]));
             } else {
-                // m_j (tau_i / rho_i^2 + tau_j / rho_j^2) . grad W; a wall neighbour carries
-                // tau_i (the stress continued into the wall).
-                f = stress_term(mass, stress[i], fj ? stress[j] : stress[i], rho[i], rho[j], Fw,
-                                dx.cast<float>());
+                // m_j (tau_i / rho_i^2 + tau_j / rho_j^2) . grad W between fluid particles.
+                f = stress_term(mass, stress[i], stress[j], rho[i], rho[j], Fw, dx.cast<float>());
             }
             if (fj) {
                 a.visc += f;

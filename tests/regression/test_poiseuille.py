@@ -4,6 +4,8 @@
   transient series (Morris et al. 1997) at three times before steady state, L2 error <= 3 % of
   the centreline velocity (the acceptance bound), and the profile plot.
 - hbp with tau_y = 0, n = 1 gives the Newtonian run's state to the bit.
+- The stress-divergence form (Newtonian, H/dp = 20) against the transient series at 0.05 and
+  0.1 s, L2 <= 3 %.
 - Yield-stress laws (coarse variant, H/dp = 10: at H/dp = 20 the eta_max-bound steps take tens
   of minutes, see bench/RESULTS.md "Validation runs"): Bingham tau_y = 10 Pa regularised with
   m = 100 and m = 10, Herschel-Bulkley n = 1.5 with m = 10, each against its HBP-regularised
@@ -106,17 +108,26 @@ runs = [  # label, extra keys, reference columns, end time (steady by then, see 
 # 0.4 per 0.1 s for Bingham, far less for Herschel-Bulkley), so a change below 0.5 % over the
 # last 0.1 s (checked below) leaves less than 0.35 % to go, small against the 3 % bound.
 dirs = {label: out_dir(f"poiseuille_{label}") for label, *_ in runs}
-pending = list(runs)
+dirs["stress"] = out_dir("poiseuille_stress")
+pending = [("stress", ["--set", "fluid.rheology.form=stress"], None, 0.1)] + list(runs)
 active = []
 while pending or active:  # two runs at a time, one thread each
     while pending and len(active) < 2:
         label, sets, _, end = pending.pop(0)
+        variant = "case.toml" if label == "stress" else "coarse.toml"
         active.append(subprocess.Popen(
-            [os.environ.get("SABO", "sabo"), "run", case("poiseuille", "coarse.toml"), "--out",
+            [os.environ.get("SABO", "sabo"), "run", case("poiseuille", variant), "--out",
              dirs[label], "--quiet", "--threads", "1", "--end-time", str(end)] + sets,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     active[0].wait()
     active = [q for q in active if q.poll() is None]
+t, z, u = read_profile(dirs["stress"])
+for ti in (0.05, 0.1):
+    k = int(np.argmin(np.abs(t - ti)))
+    us = transient_newtonian(GX, K / RHO0, 2 * H, z + H, t[k])
+    et = float(np.sqrt(np.mean((u[k] - us) ** 2)) / us.max())
+    c.check(et <= 0.03, f"stress-divergence form, transient at t = {t[k]:.3f} s: L2 error "
+                        f"{100 * et:.2f} % <= 3 %")
 dp = 0.005
 for label, _, columns, _ in runs:
     t, z, u = read_profile(dirs[label])
