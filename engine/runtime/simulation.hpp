@@ -8,6 +8,7 @@
 #include "profile/profiler.hpp"
 
 #include <functional>
+#include <limits>
 #include <map>
 #include <optional>
 

@@ -193,7 +193,9 @@ public:
         for (std::size_t i = 0; i < st.size(); ++i)
             if (kind[i] == kFluid)
                 nu = std::max(nu, r_.rest_viscosity(r_.yield_stress(p[i])) / rho[i]);
-        return nu > 0 ? sim.param("cfl") * 0.125 * h_ * h_ / nu : Module::initial_dt(sim);
+        // The CFL factor when the cfl module is enabled (it publishes it), else the bare limit.
+        const double cfl = sim.has_param("cfl") ? sim.param("cfl") : 1.0;
+        return nu > 0 ? cfl * 0.125 * h_ * h_ / nu : Module::initial_dt(sim);
     }
 
     void report(const Simulation&, toml::table& m) override {
@@ -208,7 +210,7 @@ public:
         if (r_.model == Rheology::Model::hbp)
             t.insert("m", r_.m);
         if (r_.model != Rheology::Model::newtonian) {
-            t.insert("coh", r_.coh);
+            t.insert("coh", r_.coh); // the constant part of tau_y (tau_y itself when given so)
             t.insert("phi_deg", std::atan(r_.tan_phi) * 180 / std::numbers::pi);
             t.insert("lambda_p", r_.lambda_p);
         }
