@@ -1,13 +1,16 @@
-// Rigid-body kinematics for the DEM blocks (PHYSICS.md §4), in double precision: the body table
-// entry, its mass properties from constituent particles, and the rotation update.
+// Rigid-body kinematics for the DEM blocks (PHYSICS.md §4), in double precision: mass
+// properties from constituent particles, the principal frame, and the rotation update.
 //
-// The orientation advances by the splitting of the free rigid body into exact rotations about
+// [choice] PHYSICS.md §4 writes q <- exp(Omega dt / 2) (x) q with Omega = I(q)^-1 L; here the
+// orientation advances by the splitting of the free rigid body into exact rotations about
 // the principal axes (Dullweber, Leimkuhler & McLachlan 1997; the body frame is the principal
 // frame): |L| is kept to round-off, the kinetic energy has a bounded error instead of a drift,
 // and the scheme is second order. External torque enters as kicks of L around it, which is how
 // the symplectic predictor/corrector uses it:
-//   predictor: q_half = free(q_n, L_n, dt/2);
+//   predictor: L_half = L_n + dt/2 T_n; q_half = free(q_n, L_n, dt/2) (particle velocities at
+//              the half-step from L_half);
 //   corrector: L' = L_n + dt/2 T_half; q_{n+1} = free(q_n, L', dt); L_{n+1} = L' + dt/2 T_half.
+// (The blocks module that uses this is still to come: issue 4.)
 // Header-only so that unit tests run exactly what the integration node runs.
 #pragma once
 #include "core/types.hpp"

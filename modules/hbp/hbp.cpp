@@ -252,6 +252,8 @@ private:
         float support2;
         using Acc = Mat3f;
         bool active(Index i) const { return kind[i] == kFluid; }
+        /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
+        /// v_i (no contribution to the gradient).
         bool fluid_only(Index) const { return m.basal_ == Basal::freeslip; }
         void begin(Index, Acc& a) const { a.setZero(); }
         void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
@@ -382,7 +384,9 @@ private:
                 a.visc += f;
             } else {
                 a.wall += f;
-                if (m.basal_ == Basal::coulomb) // the wall's pressure force on i
+                // The wall's pressure force on i, from compressed pairs only: tension gives no
+                // friction.
+                if (m.basal_ == Basal::coulomb && pres[i] + pres[j] > 0)
                     a.wall_normal -= (mass * (pres[i] + pres[j]) / (rho[i] * rho[j]) * Fw) *
                                      dx.cast<float>();
             }

@@ -60,7 +60,7 @@ struct Rheology {
         return c ? eta_max : eta;
     }
 
-    /// The largest viscosity the law can give (for the initial time step): the value at rest.
+    /// The viscosity at rest (|gd| = 0), where a run starts: the initial time step uses it.
     double rest_viscosity(double tau_y) const { return viscosity(0.0, tau_y); }
 };
 

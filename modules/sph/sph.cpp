@@ -88,7 +88,8 @@ public:
             s.fail("coefsound", "must be > 0");
         p_.c0 = s.has("c0") ? s.number("c0") : coefsound * std::max(std::sqrt(gh * hmax), v_est);
         if (!(p_.c0 > 0))
-            s.fail("c0", "could not be derived (no gravity, no fill, no v_est): set sph.c0");
+            s.fail("c0", "could not be derived (no gravity across a non-periodic axis, no fill, no "
+                           "v_est): set sph.c0 or sph.v_est");
         p_.B = p_.c0 * p_.c0 * p_.rho0 / p_.gamma;
         p_.mass = p_.rho0 * p_.dp * p_.dp * p_.dp;
         kernel_ = WendlandC2(p_.h);
