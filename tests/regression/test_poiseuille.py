@@ -110,17 +110,21 @@ runs = [  # label, extra keys, reference columns, end time (steady by then, see 
 dirs = {label: out_dir(f"poiseuille_{label}") for label, *_ in runs}
 dirs["stress"] = out_dir("poiseuille_stress")
 pending = [("stress", ["--set", "fluid.rheology.form=stress"], None, 0.1)] + list(runs)
-active = []
+active, codes = [], {}
 while pending or active:  # two runs at a time, one thread each
     while pending and len(active) < 2:
         label, sets, _, end = pending.pop(0)
         variant = "case.toml" if label == "stress" else "coarse.toml"
-        active.append(subprocess.Popen(
+        active.append((label, subprocess.Popen(
             [os.environ.get("SABO", "sabo"), "run", case("poiseuille", variant), "--out",
              dirs[label], "--quiet", "--threads", "1", "--end-time", str(end)] + sets,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-    active[0].wait()
-    active = [q for q in active if q.poll() is None]
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)))
+    label, q = active.pop(0)
+    err = q.communicate()[1]
+    codes[label] = q.returncode
+    if q.returncode != 0:
+        sys.stderr.write(err)
+c.check(all(v == 0 for v in codes.values()), f"all runs completed (exit codes {codes})")
 t, z, u = read_profile(dirs["stress"])
 for ti in (0.05, 0.1):
     k = int(np.argmin(np.abs(t - ti)))
