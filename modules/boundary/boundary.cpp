@@ -1,6 +1,7 @@
 // The boundary module (PHYSICS.md §2): dynamic boundary particles (DBC) for tanks and boxes on
 // the dp lattice, with a configurable number of layers, and the boundary density clamp >= rho0.
 #include "core/log.hpp"
+#include "sph/fields.hpp"
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 
@@ -62,9 +63,7 @@ public:
     }
 
     void declare(Declarations& d) override {
-        rho_ = d.field(
-            "rho",
-            {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
+        rho_ = sph_fields::rho(d);
         kind_ = d.store().kind_field();
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
             [this](NodeContext& c) {

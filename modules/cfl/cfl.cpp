@@ -2,6 +2,7 @@
 // over both half-steps; a dt below the floor stops the run naming the particle and the limiting
 // term. run.json says how often each term bound.
 #include "module/registry.hpp"
+#include "sph/fields.hpp"
 #include "runtime/simulation.hpp"
 
 #include <tbb/parallel_reduce.h>
@@ -51,8 +52,8 @@ public:
     }
 
     void declare(Declarations& d) override {
-        accel_ = d.field("accel", {.type = FieldType::vec3f, .sortable = false});
-        cv_ = d.field("cv", {.type = FieldType::f32, .sortable = false});
+        accel_ = sph_fields::accel(d);
+        cv_ = sph_fields::cv(d);
         kind_ = d.store().kind_field();
         // Ordered before integration: both only read accel and kind, so they overlap.
         auto& n = d.node("reduce", stage::kForces + 5)

@@ -6,6 +6,7 @@
 //                    into accel like the other force nodes.
 // Enabled by a [fluid.rheology] table; without one the module adds nothing to the step.
 #include "hbp/rheology.hpp"
+#include "sph/fields.hpp"
 
 #include "core/log.hpp"
 #include "module/registry.hpp"
@@ -123,12 +124,10 @@ public:
         shear_rate_ = d.field("shear_rate", {.type = FieldType::f32,
                                              .kinds = kind_bit(Kind::fluid),
                                              .output = true});
-        velocity_ = d.field("velocity", {.type = FieldType::vec3f, .state = true, .output = true});
-        rho_ = d.field(
-            "rho",
-            {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
-        pressure_ = d.field("pressure", {.type = FieldType::f32, .state = true, .output = true});
-        accel_ = d.field("accel", {.type = FieldType::vec3f, .sortable = false});
+        velocity_ = sph_fields::velocity(d);
+        rho_ = sph_fields::rho(d);
+        pressure_ = sph_fields::pressure(d);
+        accel_ = sph_fields::accel(d);
         pos_ = d.store().position_field();
         kind_ = d.store().kind_field();
         id_ = d.store().id_field();

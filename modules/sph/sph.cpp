@@ -1,5 +1,6 @@
 // The sph module: fluid fills, hydrostatic initial density, the EOS and force nodes.
 #include "sph/sph.hpp"
+#include "sph/fields.hpp"
 
 #include "core/log.hpp"
 #include "neighbor/pair_loop.hpp"
@@ -107,14 +108,12 @@ public:
     }
 
     void declare(Declarations& d) override {
-        velocity_ = d.field("velocity", {.type = FieldType::vec3f, .state = true, .output = true});
-        rho_ = d.field(
-            "rho",
-            {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
-        pressure_ = d.field("pressure", {.type = FieldType::f32, .state = true, .output = true});
-        accel_ = d.field("accel", {.type = FieldType::vec3f, .sortable = false});
-        drho_ = d.field("drho", {.type = FieldType::f32, .sortable = false});
-        cv_ = d.field("cv", {.type = FieldType::f32, .sortable = false});
+        velocity_ = sph_fields::velocity(d);
+        rho_ = sph_fields::rho(d);
+        pressure_ = sph_fields::pressure(d);
+        accel_ = sph_fields::accel(d);
+        drho_ = sph_fields::drho(d);
+        cv_ = sph_fields::cv(d);
         pos_ = d.store().position_field();
         kind_ = d.store().kind_field();
 

@@ -2,6 +2,7 @@
 // density integration for every particle that carries a continuity rate (boundary, block).
 // Fluid particles whose density leaves [rho_min, rho_max] or that leave the domain are excluded.
 #include "module/registry.hpp"
+#include "sph/fields.hpp"
 #include "runtime/simulation.hpp"
 
 #include <tbb/parallel_for.h>
@@ -24,12 +25,10 @@ public:
     }
 
     void declare(Declarations& d) override {
-        vel_ = d.field("velocity", {.type = FieldType::vec3f, .state = true, .output = true});
-        rho_ = d.field(
-            "rho",
-            {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
-        accel_ = d.field("accel", {.type = FieldType::vec3f, .sortable = false});
-        drho_ = d.field("drho", {.type = FieldType::f32, .sortable = false});
+        vel_ = sph_fields::velocity(d);
+        rho_ = sph_fields::rho(d);
+        accel_ = sph_fields::accel(d);
+        drho_ = sph_fields::drho(d);
         pos_n_ = d.field("position_n", {.type = FieldType::vec3d});
         vel_n_ = d.field("velocity_n", {.type = FieldType::vec3f});
         rho_n_ = d.field("rho_n", {.type = FieldType::f32});
