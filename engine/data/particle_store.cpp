@@ -31,7 +31,8 @@ FieldId ParticleStore::declare(const std::string& name, const FieldSpec& spec,
         return it->second;
     }
     if (spec.state && !spec.sortable)
-        throw Error("field '" + name + "' (" + owner + ") is state but not sortable: its values would be scrambled by re-sorting");
+        throw Error("field '" + name + "' (" + owner +
+                    ") is state but not sortable: its values would be scrambled by re-sorting");
     FieldId fid = static_cast<FieldId>(fields_.size());
     fields_.emplace_back(name, spec, owner);
     fields_.back().resize(n_);
@@ -48,6 +49,7 @@ FieldId ParticleStore::id(const std::string& name) const {
 
 Index ParticleStore::add(Kind kind, const Vec3d& position) {
     const std::size_t i = n_++;
+    ++generation_;
     for (auto& f : fields_)
         f.resize(n_);
     get<std::uint64_t>(id_)[i] = next_id_++;
@@ -92,6 +94,7 @@ void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
         scratch->resize(0);
     }
     n_ = keep;
+    ++generation_;
 }
 
 std::size_t ParticleStore::bytes() const {

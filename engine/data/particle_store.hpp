@@ -45,6 +45,9 @@ public:
 
     /// Bytes held by all fields (for memory estimates).
     std::size_t bytes() const;
+    /// Changes whenever particle indices change (add, permute): a module that keeps index
+    /// lists (e.g. the particles of each rigid block) rebuilds them when it differs.
+    std::uint64_t generation() const { return generation_; }
 
 private:
     std::vector<Field> fields_;
@@ -52,6 +55,7 @@ private:
     std::map<std::string, FieldId> by_name_;
     std::size_t n_ = 0;
     std::uint64_t next_id_ = 0;
+    std::uint64_t generation_ = 0;
     FieldId id_ = 0, kind_ = 0, pos_ = 0;
 };
 

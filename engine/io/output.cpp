@@ -37,8 +37,9 @@ std::size_t peak_rss_bytes() {
     return static_cast<std::size_t>(u.ru_maxrss) * 1024;
 }
 
-CsvWriter::CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns)
-    : out_(path, std::ios::trunc), ncol_(columns.size()) {
+CsvWriter::CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns,
+                     int digits)
+    : out_(path, std::ios::trunc), ncol_(columns.size()), digits_(digits) {
     if (!out_)
         throw Error(path.string() + ": cannot write");
     for (std::size_t i = 0; i < columns.size(); ++i)
@@ -50,7 +51,7 @@ CsvWriter::CsvWriter(const std::filesystem::path& path, const std::vector<std::s
 void CsvWriter::row(const std::vector<double>& v) {
     char buf[32];
     for (std::size_t i = 0; i < v.size(); ++i) {
-        std::snprintf(buf, sizeof buf, "%.9g", v[i]);
+        std::snprintf(buf, sizeof buf, "%.*g", digits_, v[i]);
         out_ << (i ? "," : "") << buf;
     }
     out_ << "\n";

@@ -27,13 +27,16 @@ std::size_t peak_rss_bytes();
 class CsvWriter {
 public:
     CsvWriter() = default;
-    CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns);
+    /// digits: significant digits per value (9 keeps a float exactly, 17 a double).
+    CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns,
+              int digits = 9);
     void row(const std::vector<double>& values);
     bool is_open() const { return out_.is_open(); }
 
 private:
     std::ofstream out_;
     std::size_t ncol_ = 0;
+    int digits_ = 9;
 };
 
 /// One array of a snapshot: rows x comps values of `type`, owned bytes.

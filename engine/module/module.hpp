@@ -80,6 +80,6 @@ public:
 };
 
 /// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout.
-constexpr int kPluginAbi = 1;
+constexpr int kPluginAbi = 2;
 
 } // namespace sabo

@@ -1,9 +1,9 @@
 // The boundary module (PHYSICS.md §2): dynamic boundary particles (DBC) for tanks and boxes on
 // the dp lattice, with a configurable number of layers, and the boundary density clamp >= rho0.
 #include "core/log.hpp"
-#include "sph/fields.hpp"
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
+#include "sph/fields.hpp"
 
 #include <tbb/parallel_for.h>
 
@@ -65,17 +65,26 @@ public:
     void declare(Declarations& d) override {
         rho_ = sph_fields::rho(d);
         kind_ = d.store().kind_field();
+        // The wall's surface normal at each boundary particle (towards the fluid side), for
+        // contacts against the wall's surface (blocks). Set at creation from the shape.
+        normal_ =
+            d.field("wall_normal",
+                    {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
+        // DBC density clamp of every solid particle that carries a continuity density: walls
+        // and the particles of rigid blocks (PHYSICS.md §2, §4).
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
             [this](NodeContext& c) {
                 auto kind = c.read<std::uint8_t>(kind_);
                 auto rho = c.write<float>(rho_);
                 const float r0 = static_cast<float>(rho0_);
-                tbb::parallel_for(
-                    tbb::blocked_range<std::size_t>(0, rho.size(), 4096), [&](const auto& r) {
-                        for (std::size_t i = r.begin(); i < r.end(); ++i)
-                            if (kind[i] == static_cast<std::uint8_t>(Kind::boundary) && rho[i] < r0)
-                                rho[i] = r0;
-                    });
+                constexpr auto kB = static_cast<std::uint8_t>(Kind::boundary);
+                constexpr auto kS = static_cast<std::uint8_t>(Kind::block);
+                tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rho.size(), 4096),
+                                  [&](const auto& r) {
+                                      for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                          if ((kind[i] == kB || kind[i] == kS) && rho[i] < r0)
+                                              rho[i] = r0;
+                                  });
             };
     }
 
@@ -180,9 +189,19 @@ private:
                     bool outside = false;
                     for (int a = 0; a < 3; ++a)
                         outside |= idx[a] < 0 || idx[a] >= n[a];
-                    if (outside)
-                        sim.store().add(Kind::boundary, point(s, n, i, j, k));
+                    if (!outside)
+                        continue;
+                    // Towards the inside across every face the point lies beyond.
+                    Vec3d nrm = Vec3d::Zero();
+                    for (int a = 0; a < 3; ++a)
+                        nrm[a] = idx[a] < 0 ? 1.0 : idx[a] >= n[a] ? -1.0 : 0.0;
+                    add(sim, point(s, n, i, j, k), nrm);
                 }
+    }
+
+    void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm) {
+        const Index p = sim.store().add(Kind::boundary, x);
+        sim.store().get<Vec3f>(normal_)[p] = nrm.normalized().cast<float>();
     }
 
     /// Lattice points inside the box; with layers > 0 only those within `layers` of its surface.
@@ -195,14 +214,25 @@ private:
                     bool shell = s.layers == 0;
                     for (int a = 0; a < 3; ++a)
                         shell |= idx[a] < s.layers || idx[a] >= n[a] - s.layers;
-                    if (shell)
-                        sim.store().add(Kind::boundary, point(s, n, i, j, k));
+                    if (!shell)
+                        continue;
+                    // Outwards through the nearest face(s).
+                    long dmin = std::numeric_limits<long>::max();
+                    for (int a = 0; a < 3; ++a)
+                        dmin = std::min({dmin, idx[a], n[a] - 1 - idx[a]});
+                    Vec3d nrm = Vec3d::Zero();
+                    for (int a = 0; a < 3; ++a)
+                        nrm[a] =
+                            (idx[a] == dmin ? -1.0 : 0.0) + (n[a] - 1 - idx[a] == dmin ? 1.0 : 0.0);
+                    if (nrm.squaredNorm() == 0)
+                        nrm = Vec3d::UnitZ(); // a box one particle thick on every axis
+                    add(sim, point(s, n, i, j, k), nrm);
                 }
     }
 
     std::vector<Shape> shapes_;
     double dp_ = 0, rho0_ = 1000;
-    FieldId rho_ = 0, kind_ = 0;
+    FieldId rho_ = 0, kind_ = 0, normal_ = 0;
 };
 
 } // namespace

@@ -47,8 +47,8 @@ public:
         const auto model =
             s.choice("model", {"newtonian", "bingham", "herschel_bulkley", "hbp"}, "hbp");
         using M = Rheology::Model;
-        r_.model = model == "newtonian"   ? M::newtonian
-                   : model == "bingham"   ? M::bingham
+        r_.model = model == "newtonian"          ? M::newtonian
+                   : model == "bingham"          ? M::bingham
                    : model == "herschel_bulkley" ? M::herschel_bulkley
                                                  : M::hbp;
         r_.K = s.number("K");
@@ -97,7 +97,7 @@ public:
                                   "' law, whose viscosity is unbounded at rest (or use "
                                   "model = \"hbp\")");
         form_ = s.choice("form", {"morris", "stress"}, "morris") == "stress" ? Form::stress
-                                                                              : Form::morris;
+                                                                             : Form::morris;
         Section b = root.table("boundary");
         const auto basal = b.choice("basal", {"noslip", "freeslip", "coulomb"}, "noslip");
         basal_ = basal == "noslip"     ? Basal::noslip
@@ -112,18 +112,20 @@ public:
         mass_ = sim.param("mass");
         kernel_ = WendlandC2(h_);
         limit_ = &sim.add_dt_limit("viscous");
+        // For the blocks' fluid force (the reaction of the viscous term on block and wall
+        // particles): the Morris term's regularisation and whether walls are no-slip.
+        sim.set_param("hbp.eta2", 0.01 * h_ * h_);
+        sim.set_param("hbp.noslip_walls", basal_ == Basal::noslip ? 1.0 : 0.0);
         sim_ = &sim;
     }
 
     void declare(Declarations& d) override {
         if (!active_)
             return;
-        viscosity_ = d.field("viscosity", {.type = FieldType::f32,
-                                           .kinds = kind_bit(Kind::fluid),
-                                           .output = true});
-        shear_rate_ = d.field("shear_rate", {.type = FieldType::f32,
-                                             .kinds = kind_bit(Kind::fluid),
-                                             .output = true});
+        viscosity_ = d.field(
+            "viscosity", {.type = FieldType::f32, .kinds = kind_bit(Kind::fluid), .output = true});
+        shear_rate_ = d.field(
+            "shear_rate", {.type = FieldType::f32, .kinds = kind_bit(Kind::fluid), .output = true});
         velocity_ = sph_fields::velocity(d);
         rho_ = sph_fields::rho(d);
         pressure_ = sph_fields::pressure(d);
@@ -167,6 +169,7 @@ public:
         if (!active_)
             return;
         auto& st = sim.store();
+        has_blocks_ = st.count(Kind::block) > 0;
         auto eta = st.get<float>(viscosity_);
         std::fill(eta.begin(), eta.end(), 0.0f);
         auto gd = st.get<float>(shear_rate_);
@@ -217,14 +220,14 @@ public:
             t.insert("mu_base", mu_base_);
         if (std::isfinite(r_.eta_max)) {
             t.insert("eta_max", r_.eta_max);
-            t.insert("eta_max_bound",
-                     toml::table{{"evaluations", capped_evals_},
-                                 {"fraction", fluid_evals_ > 0 ? double(capped_evals_) /
-                                                                     double(fluid_evals_)
-                                                               : 0.0},
-                                 {"half_steps", capped_steps_},
-                                 {"note", "particle evaluations (and half-steps with at least "
-                                          "one) where the cap eta_max bound"}});
+            t.insert(
+                "eta_max_bound",
+                toml::table{{"evaluations", capped_evals_},
+                            {"fraction",
+                             fluid_evals_ > 0 ? double(capped_evals_) / double(fluid_evals_) : 0.0},
+                            {"half_steps", capped_steps_},
+                            {"note", "particle evaluations (and half-steps with at least "
+                                     "one) where the cap eta_max bound"}});
         }
         m.insert("rheology", std::move(t));
     }
@@ -238,8 +241,15 @@ private:
     /// Neighbour j's velocity as particle i sees it: fluid as is, walls (boundary or block
     /// particles) by the ghost velocity 2 v_wall - v_i of the no-slip treatment.
     static Vec3f seen_velocity(bool j_fluid, const Vec3f& vi, const Vec3f& vj) {
-        return j_fluid ? vj : Vec3f(2.0f * vj - vi);
+        return j_fluid ? vj : ghost_velocity(vi, vj);
     }
+    /// The basal treatment applies to walls (boundary particles); rigid blocks are always
+    /// no-slip, so that their viscous force has an exact reaction (blocks.fluid).
+    bool skips(std::uint8_t kind_j) const {
+        return basal_ == Basal::freeslip && kind_j == static_cast<std::uint8_t>(Kind::boundary);
+    }
+    /// Free slip needs only fluid neighbours, unless blocks (always no-slip) are present.
+    bool fluid_neighbours_only() const { return basal_ == Basal::freeslip && !has_blocks_; }
 
     struct StrainKernel {
         const HbpModule& m;
@@ -253,18 +263,17 @@ private:
         bool active(Index i) const { return kind[i] == kFluid; }
         /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
         /// v_i (no contribution to the gradient).
-        bool fluid_only(Index) const { return m.basal_ == Basal::freeslip; }
+        bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
         void begin(Index, Acc& a) const { a.setZero(); }
         void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
             const float r2f = static_cast<float>(r2);
-            if (r2f >= support2)
+            if (r2f >= support2 || m.skips(kind[j]))
                 return;
             const bool fj = kind[j] == kFluid;
             // (grad v)_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij, grad_i W_ij = F r_ij
             const float VjF =
                 static_cast<float>(m.mass_) / rho[j] * m.kernel_.grad_factor(std::sqrt(r2f));
-            add_gradient_term(a, VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i],
-                              dx.cast<float>());
+            add_gradient_term(a, VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i], dx.cast<float>());
         }
         void end(Index i, const Acc& grad) const {
             const float g = shear_rate(grad);
@@ -296,17 +305,16 @@ private:
         if (form_ == Form::stress && stress_.size() < n)
             stress_.resize(n); // grows only when the particle count grows (never in a run)
         const auto kind = c.read<std::uint8_t>(kind_);
-        StrainKernel k{*this,
-                       kind,
-                       c.read<Vec3f>(velocity_),
-                       c.read<float>(rho_),
-                       r_.pressure_dependent() ? c.read<float>(pressure_)
-                                               : std::span<const float>{},
-                       c.write<float>(viscosity_),
-                       c.write<float>(shear_rate_),
-                       form_ == Form::stress ? std::span<Sym6>(stress_.data(), n)
-                                             : std::span<Sym6>{},
-                       static_cast<float>(kernel_.support() * kernel_.support())};
+        StrainKernel k{
+            *this,
+            kind,
+            c.read<Vec3f>(velocity_),
+            c.read<float>(rho_),
+            r_.pressure_dependent() ? c.read<float>(pressure_) : std::span<const float>{},
+            c.write<float>(viscosity_),
+            c.write<float>(shear_rate_),
+            form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
+            static_cast<float>(kernel_.support() * kernel_.support())};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
 
         // Viscous limit and cap statistics, in a reduction whose result does not depend on
@@ -358,13 +366,14 @@ private:
         float support2, eta2, mass;
         using Acc = ForceAcc;
         bool active(Index i) const { return kind[i] == kFluid; }
-        bool fluid_only(Index) const { return m.basal_ == Basal::freeslip; }
+        bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
         void begin(Index, Acc& a) const { a = {Vec3f::Zero(), Vec3f::Zero(), Vec3f::Zero()}; }
         void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
             const float r2f = static_cast<float>(r2);
-            if (r2f >= support2)
+            if (r2f >= support2 || m.skips(kind[j]))
                 return;
             const bool fj = kind[j] == kFluid;
+            const bool block_j = kind[j] == static_cast<std::uint8_t>(Kind::block);
             const float Fw = m.kernel_.grad_factor(std::sqrt(r2f)); // grad_i W_ij = Fw r_ij
             Vec3f f;
             if (F == Form::morris || !fj) {
@@ -379,15 +388,15 @@ private:
                 // m_j (tau_i / rho_i^2 + tau_j / rho_j^2) . grad W between fluid particles.
                 f = stress_term(mass, stress[i], stress[j], rho[i], rho[j], Fw, dx.cast<float>());
             }
-            if (fj) {
-                a.visc += f;
+            if (fj || block_j) {
+                a.visc += f; // blocks: no-slip, outside the basal treatment
             } else {
                 a.wall += f;
                 // The wall's pressure force on i, from compressed pairs only: tension gives no
                 // friction.
                 if (m.basal_ == Basal::coulomb && pres[i] + pres[j] > 0)
-                    a.wall_normal -= (mass * (pres[i] + pres[j]) / (rho[i] * rho[j]) * Fw) *
-                                     dx.cast<float>();
+                    a.wall_normal -=
+                        (mass * (pres[i] + pres[j]) / (rho[i] * rho[j]) * Fw) * dx.cast<float>();
             }
         }
         void end(Index i, const Acc& a) const {
@@ -424,8 +433,8 @@ private:
         auto accel = c.accum<Vec3f>(accel_);
         const float mass = static_cast<float>(mass_);
         if (form_ == Form::morris)
-            run(ForceKernel<Form::morris>{*this, kind, vel, rho, pres, eta, {}, accel, support2,
-                                          eta2, mass});
+            run(ForceKernel<Form::morris>{
+                *this, kind, vel, rho, pres, eta, {}, accel, support2, eta2, mass});
         else
             run(ForceKernel<Form::stress>{*this, kind, vel, rho, pres, eta,
                                           std::span<const Sym6>(stress_.data(), c.size()), accel,
@@ -436,6 +445,7 @@ private:
     Rheology r_;
     Form form_ = Form::morris;
     Basal basal_ = Basal::noslip;
+    bool has_blocks_ = false;
     double mu_base_ = 0, h_ = 1, mass_ = 1;
     WendlandC2 kernel_;
     Simulation* sim_ = nullptr;

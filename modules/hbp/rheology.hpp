@@ -18,12 +18,12 @@ struct Rheology {
     /// K |gd|^(n-1) + tau_y (1 - exp(-m |gd|)) / |gd|.
     enum class Model { newtonian, bingham, herschel_bulkley, hbp };
     Model model = Model::newtonian;
-    double K = 1e-3;       ///< consistency, Pa s^n
-    double n = 1;          ///< flow index
-    double m = 100;        ///< Papanastasiou regularisation, s
-    double coh = 0;        ///< cohesion (or the constant tau_y), Pa
-    double tan_phi = 0;    ///< Mohr-Coulomb friction, tan(phi)
-    double lambda_p = 1;   ///< pore-pressure-like reduction of the frictional yield stress
+    double K = 1e-3;     ///< consistency, Pa s^n
+    double n = 1;        ///< flow index
+    double m = 100;      ///< Papanastasiou regularisation, s
+    double coh = 0;      ///< cohesion (or the constant tau_y), Pa
+    double tan_phi = 0;  ///< Mohr-Coulomb friction, tan(phi)
+    double lambda_p = 1; ///< pore-pressure-like reduction of the frictional yield stress
     double eta_max = std::numeric_limits<double>::infinity(); ///< optional cap, Pa s
 
     /// Below this shear rate the small-rate limit is used (PHYSICS.md §3).
@@ -83,6 +83,12 @@ inline Mat3f deviatoric_strain_rate(const Mat3f& grad) {
 /// W_ij with grad_i W_ij = F r_ij, r_ij = x_i - x_j: G += (V_j F) (v_j - v_i) r_ij^T.
 inline void add_gradient_term(Mat3f& G, float VjF, const Vec3f& dv, const Vec3f& rij) {
     G.noalias() += (VjF * dv) * rij.transpose();
+}
+
+/// The velocity a wall (boundary or block) particle with velocity v_wall shows fluid particle i
+/// in the no-slip treatment: 2 v_wall - v_i, mirrored about the wall's own velocity.
+inline Vec3f ghost_velocity(const Vec3f& vi, const Vec3f& v_wall) {
+    return 2.0f * v_wall - vi;
 }
 
 /// Morris viscous acceleration on i from j: m_j (eta_i + eta_j) / (rho_i rho_j)

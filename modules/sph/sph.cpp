@@ -90,7 +90,7 @@ public:
         p_.c0 = s.has("c0") ? s.number("c0") : coefsound * std::max(std::sqrt(gh * hmax), v_est);
         if (!(p_.c0 > 0))
             s.fail("c0", "could not be derived (no gravity across a non-periodic axis, no fill, no "
-                           "v_est): set sph.c0 or sph.v_est");
+                         "v_est): set sph.c0 or sph.v_est");
         p_.B = p_.c0 * p_.c0 * p_.rho0 / p_.gamma;
         p_.mass = p_.rho0 * p_.dp * p_.dp * p_.dp;
         kernel_ = WendlandC2(p_.h);
@@ -101,6 +101,10 @@ public:
         sim.set_param("rho0", p_.rho0);
         sim.set_param("mass", p_.mass);
         sim.set_param("gravity_norm", g);
+        sim.set_param("alpha_h", p_.alpha_h);
+        sim.set_param("beta_h", p_.beta_h);
+        for (int a = 0; a < 3; ++a)
+            sim.set_param(std::string("gravity_") + "xyz"[a], p_.gravity[a]);
         sim.set_param("rho_min", rho_min_ * p_.rho0);
         sim.set_param("rho_max", rho_max_ * p_.rho0);
         sim.require_radius(kernel_.support());
