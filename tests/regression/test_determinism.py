@@ -1,6 +1,8 @@
 """Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1 and 2 threads,
 and with the graph and the staged executor; so does the debris column with the hbp module
-(pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms)."""
+(pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms), and a rigid
+block in water (fluid force, contacts with the floor, with and without an HBP fluid). The
+blocks' own series (blocks.csv) must match too."""
 import h5py
 import numpy as np
 
@@ -16,6 +18,15 @@ debris = ["run", case("debris_collapse"), "--steps", "150", "--quiet", "--set", 
           "--set", "case.output_interval=0.005", "--set", "boundary.basal=coulomb",
           "--set", "boundary.mu_base=0.4"]
 stress = ["--set", "fluid.rheology.form=stress"]
+# Blocks: the closed tank with gravity to its end (0.3 s, ~650 steps): the block sinks through
+# the water and strikes the floor (contacts) at 0.27 s. With an HBP fluid for 100 steps: the
+# viscous reaction on the block.
+blocks = ["run", case("floating_block", "closed_tank.toml"), "--quiet",
+          "--set", "sph.gravity=[0.0,0.0,-9.81]"]
+blocks_hbp = blocks + ["--steps", "100", "--set",
+                       'case.modules=["sph","boundary","hbp","symplectic","blocks","cfl"]',
+                       "--set", "fluid.rheology.model=hbp", "--set", "fluid.rheology.K=0.01",
+                       "--set", "fluid.rheology.tau_y=5.0", "--set", "fluid.rheology.m=10.0"]
 runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
@@ -23,7 +34,11 @@ for label, args, extra in (
         ("hbp_t1_graph", debris, ["--threads", "1"]), ("hbp_t2_graph", debris, ["--threads", "2"]),
         ("hbp_t2_staged", debris, ["--threads", "2", "--executor", "staged"]),
         ("hbps_t1_graph", debris + stress, ["--threads", "1"]),
-        ("hbps_t2_graph", debris + stress, ["--threads", "2"])):
+        ("hbps_t2_graph", debris + stress, ["--threads", "2"]),
+        ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
+        ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
+        ("blkh_t1_graph", blocks_hbp, ["--threads", "1"]),
+        ("blkh_t2_graph", blocks_hbp, ["--threads", "2"])):
     d = out_dir("determinism_" + label)
     run(args + ["--out", d] + extra)
     runs[label] = d
@@ -37,7 +52,9 @@ def snapshot(d, k):
 import glob
 for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                      ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
-                     ("hbps_t1_graph", ("hbps_t2_graph",))):
+                     ("hbps_t1_graph", ("hbps_t2_graph",)),
+                     ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged")),
+                     ("blkh_t1_graph", ("blkh_t2_graph",))):
     n = len(glob.glob(runs[base] + "/particles_*.h5"))
     c.check(n >= 3, f"{base}: {n} snapshots to compare")
     for other in others:
@@ -49,4 +66,7 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                 a[x].dtype == b[x].dtype and np.array_equal(a[x].view(np.uint8), b[x].view(np.uint8))
                 for x in a)
         c.check(same, f"{base} and {other}: all {n} snapshots bitwise identical")
+        if base.startswith("blk"):
+            with open(runs[base] + "/blocks.csv") as fa, open(runs[other] + "/blocks.csv") as fb:
+                c.check(fa.read() == fb.read(), f"{base} and {other}: blocks.csv identical")
 c.done()

@@ -1,0 +1,1 @@
+sabo_module(NAME blocks SOURCES blocks.cpp)

@@ -1,0 +1,860 @@
+// The blocks module (PHYSICS.md §4): rigid DEM blocks made of particles on the dp lattice, the
+// fluid force on them, contacts between blocks and against walls, per-block sums and the rigid
+// integration inside the symplectic predictor/corrector.
+//
+// Nodes (each a separate node of the step graph):
+//   blocks.fluid      (stage 30) fluid force on every block particle (and, with
+//                     [blocks] wall_force, on every wall particle): pressure + artificial
+//                     viscosity (+ the HBP viscous term), computed from the solid's side as the
+//                     exact negative of what sph.forces / hbp.forces give the fluid particle.
+//   blocks.contacts   (stage 30) Hertz contacts with tangential springs (contact.hpp), the
+//                     contact time-step limit.
+//   blocks.sum        (stage 40) force and torque per block, summed over its particles in slot
+//                     order (fixed, so the sums do not depend on thread count or sorting).
+//   blocks.integrate  (stage 50) Newton-Euler in the predictor/corrector (rigid.hpp), then the
+//                     exact rigid motion of the block particles.
+#include "blocks/contact.hpp"
+#include "blocks/rigid.hpp"
+#include "hbp/rheology.hpp"
+#include "sph/fields.hpp"
+#include "sph/sph.hpp"
+
+#include "core/log.hpp"
+#include "module/registry.hpp"
+#include "neighbor/pair_loop.hpp"
+#include "runtime/simulation.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <numbers>
+
+namespace sabo {
+namespace {
+
+constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
+constexpr auto kWall = static_cast<std::uint8_t>(Kind::boundary);
+constexpr auto kBlock = static_cast<std::uint8_t>(Kind::block);
+
+/// A [[structure]] entry: a box, optionally split into nx x ny x nz blocks.
+struct Structure {
+    std::string name;
+    Vec3d lo, hi;
+    std::array<long, 3> split{1, 1, 1};
+    double density = 2400, E = 1e9, nu = 0.3;
+    double restitution = 0.5, floor_restitution = 0.5;
+    double friction = 0.5, floor_friction = 0.5;
+    Vec3d velocity = Vec3d::Zero(), angular_velocity = Vec3d::Zero();
+    Vec3d load = Vec3d::Zero(); ///< external force on each block of the structure, N
+    double load_start = 0;      ///< s
+};
+
+/// One rigid block: the body table row, in double precision.
+struct Body {
+    int structure = 0;
+    std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
+    std::uint32_t slot_begin = 0, slot_end = 0;
+    double mass = 0;
+    Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
+    Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
+    Vec3d R = Vec3d::Zero(), R_n = Vec3d::Zero(), R0 = Vec3d::Zero();
+    Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
+    Vec3d L = Vec3d::Zero(), L_n = Vec3d::Zero();
+    Vec3d omega = Vec3d::Zero();
+    // Wrench of the latest half-step (without gravity and load) and its parts.
+    Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
+    Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
+    // Maxima over the run.
+    double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
+
+    /// Rotation since t = 0 (the block's lattice axes are the world axes turned by it).
+    Quatd turn() const { return (q * q_init.conjugate()).normalized(); }
+    double rotation_deg() const {
+        const double w = std::min(1.0, std::abs(turn().w()));
+        return 2 * std::acos(w) * 180 / std::numbers::pi;
+    }
+};
+
+/// A candidate contact of one block particle (slot), found by the neighbour pass.
+struct Candidate {
+    std::uint64_t partner_id;
+    int body; ///< partner's block, -1 for a wall
+    ContactGeometry g;
+    Vec3d v; ///< v_k - v_l
+};
+
+/// Tangential spring of one contact pair, kept between steps.
+struct Spring {
+    std::uint64_t partner_id;
+    Vec3d xi;
+};
+
+constexpr int kMaxContacts = 24; ///< per particle: 4 patches on each of 6 faces
+
+class BlocksModule final : public Module {
+public:
+    std::string name() const override { return "blocks"; }
+    std::string description() const override {
+        return "rigid DEM blocks: fluid force, Hertz contacts with friction, per-block sums, "
+               "Newton-Euler integration";
+    }
+
+    void configure(Simulation& sim, Section root) override {
+        sim_ = &sim;
+        dp_ = sim.param("dp");
+        h_ = sim.param("h");
+        for (int a = 0; a < 3; ++a)
+            gravity_[a] = sim.param(std::string("gravity_") + "xyz"[a]);
+        Section b = root.table("blocks");
+        wall_force_ = b.boolean("wall_force", false);
+        int k = 0;
+        for (auto& t : root.tables("structure"))
+            structures_.push_back(read_structure(sim, t, k++));
+        if (structures_.empty())
+            log::warn("blocks: no [[structure]] in the case");
+        // Pair laws: between structures (mean restitution and friction) and against walls
+        // (the wall taken as the structure's own material).
+        const std::size_t ns = structures_.size();
+        laws_.resize(ns * ns);
+        for (std::size_t i = 0; i < ns; ++i)
+            for (std::size_t j = 0; j < ns; ++j) {
+                const auto& a = structures_[i];
+                const auto& c = structures_[j];
+                laws_[i * ns + j] = ContactLaw::make(a.E, a.nu, c.E, c.nu, dp_,
+                                                     0.5 * (a.restitution + c.restitution),
+                                                     0.5 * (a.friction + c.friction));
+            }
+        for (const auto& s : structures_)
+            wall_laws_.push_back(
+                ContactLaw::make(s.E, s.nu, s.E, s.nu, dp_, s.floor_restitution, s.floor_friction));
+        sph_.dp = dp_;
+        sph_.h = h_;
+        sph_.rho0 = sim.param("rho0");
+        sph_.c0 = sim.param("c0");
+        sph_.mass = sim.param("mass");
+        sph_.alpha_h = sim.param("alpha_h");
+        sph_.beta_h = sim.param("beta_h");
+        kernel_ = WendlandC2(h_);
+        viscous_ = sim.has_param("hbp.eta2");
+        if (viscous_) {
+            eta2_ = sim.param("hbp.eta2");
+            viscous_walls_ = sim.param("hbp.noslip_walls") != 0;
+        }
+        limit_ = &sim.add_dt_limit("contact");
+        // Contacts need neighbours up to sqrt(3) dp (a cell's corner); the kernel's 2h covers
+        // that for coefh >= 1, a smaller coefh asks for it.
+        sim.require_radius(std::sqrt(3.0) * dp_ * (1 + 1e-9));
+    }
+
+    void declare(Declarations& d) override {
+        velocity_ = sph_fields::velocity(d);
+        rho_ = sph_fields::rho(d);
+        pressure_ = sph_fields::pressure(d);
+        pos_ = d.store().position_field();
+        kind_ = d.store().kind_field();
+        id_ = d.store().id_field();
+        block_id_ = d.field("block_id", {.type = FieldType::i32,
+                                         .kinds = kind_bit(Kind::block),
+                                         .state = true,
+                                         .output = true});
+        slot_ = d.field("block_slot",
+                        {.type = FieldType::i32, .kinds = kind_bit(Kind::block), .state = true});
+        offset_ =
+            d.field("block_offset",
+                    {.type = FieldType::vec3d, .kinds = kind_bit(Kind::block), .state = true});
+        arm_ = d.field("block_arm",
+                       {.type = FieldType::vec3d, .kinds = kind_bit(Kind::block), .state = true});
+        fluid_force_ =
+            d.field("fluid_force", {.type = FieldType::vec3f,
+                                    .kinds = kind_bit(Kind::block) | kind_bit(Kind::boundary),
+                                    .sortable = false});
+        normal_ =
+            d.field("wall_normal",
+                    {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
+        if (viscous_)
+            viscosity_ =
+                d.field("viscosity",
+                        {.type = FieldType::f32, .kinds = kind_bit(Kind::fluid), .output = true});
+
+        auto& f = d.node("fluid", stage::kForces)
+                      .reads(struct_res("cell_list"))
+                      .reads(field_res("position"))
+                      .reads(field_res("kind"))
+                      .reads(field_res("velocity"))
+                      .reads(field_res("rho"))
+                      .reads(field_res("pressure"))
+                      .writes(field_res("fluid_force"));
+        if (viscous_)
+            f.reads(field_res("viscosity"));
+        f.body = [this](NodeContext& c) { fluid(c); };
+
+        d.node("contacts", stage::kForces)
+            .reads(struct_res("cell_list"))
+            .reads(field_res("position"))
+            .reads(field_res("kind"))
+            .reads(field_res("block_id"))
+            .reads(field_res("block_slot"))
+            .reads(field_res("block_arm"))
+            .reads(field_res("wall_normal"))
+            .reads(struct_res("blocks.bodies"))
+            .reads(global_res("dt"))
+            .writes(struct_res("blocks.slots"))
+            .writes(struct_res("blocks.contacts"))
+            .writes(global_res("dt_limit.contact"))
+            .body = [this](NodeContext& c) { contacts(c); };
+
+        d.node("sum", stage::kSums)
+            .reads(field_res("fluid_force"))
+            .reads(field_res("block_arm"))
+            .reads(field_res("kind"))
+            .reads(struct_res("blocks.slots"))
+            .reads(struct_res("blocks.contacts"))
+            .writes(struct_res("blocks.wrench"))
+            .body = [this](NodeContext& c) { sum(c); };
+
+        d.node("integrate", stage::kIntegrate)
+            .reads(struct_res("blocks.wrench"))
+            .reads(struct_res("blocks.slots"))
+            .reads(global_res("dt"))
+            .reads(field_res("block_offset"))
+            .writes(struct_res("blocks.bodies"))
+            .writes(field_res("position"))
+            .writes(field_res("velocity"))
+            .writes(field_res("block_arm"))
+            .body = [this](NodeContext& c) { integrate(c); };
+    }
+
+    void create_particles(Simulation& sim) override {
+        auto& st = sim.store();
+        std::uint32_t slot = 0;
+        for (std::size_t s = 0; s < structures_.size(); ++s) {
+            const auto& S = structures_[s];
+            std::array<long, 3> n;
+            for (int a = 0; a < 3; ++a)
+                n[a] = static_cast<long>(std::floor((S.hi[a] - S.lo[a]) / dp_ + 1e-9));
+            for (int a = 0; a < 3; ++a)
+                if (n[a] < S.split[a])
+                    throw Error(sim.config().file() + ": structure '" + S.name + "' is " +
+                                std::to_string(n[a]) + " particles along " + "xyz"[a] +
+                                ", fewer than its split " + std::to_string(S.split[a]) +
+                                " (dp = " + std::to_string(dp_) + ")");
+            // Blocks in x-fastest order; each block's particles get consecutive slots.
+            for (long bk = 0; bk < S.split[2]; ++bk)
+                for (long bj = 0; bj < S.split[1]; ++bj)
+                    for (long bi = 0; bi < S.split[0]; ++bi) {
+                        Body body;
+                        body.structure = static_cast<int>(s);
+                        body.cell = {bi, bj, bk};
+                        body.slot_begin = slot;
+                        const int id = static_cast<int>(bodies_.size());
+                        auto range = [&](int a, long c) {
+                            return std::pair<long, long>{c * n[a] / S.split[a],
+                                                         (c + 1) * n[a] / S.split[a]};
+                        };
+                        const auto [i0, i1] = range(0, bi);
+                        const auto [j0, j1] = range(1, bj);
+                        const auto [k0, k1] = range(2, bk);
+                        for (long k = k0; k < k1; ++k)
+                            for (long j = j0; j < j1; ++j)
+                                for (long i = i0; i < i1; ++i) {
+                                    const Vec3d x = S.lo + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5);
+                                    if (!sim.domain().inside(x))
+                                        throw Error(sim.config().file() + ": structure '" + S.name +
+                                                    "' has particles outside the domain");
+                                    const Index p = st.add(Kind::block, x);
+                                    st.get<std::int32_t>(block_id_)[p] = id;
+                                    st.get<std::int32_t>(slot_)[p] =
+                                        static_cast<std::int32_t>(slot++);
+                                }
+                        body.slot_end = slot;
+                        bodies_.push_back(body);
+                    }
+        }
+    }
+
+    /// Fluid particles where the blocks are (closer than dp/2 to a block's box) are removed.
+    void resolve_overlaps(Simulation& sim) override {
+        const auto& st = sim.store();
+        const double e = 1e-9 * dp_, half = 0.5 * dp_;
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        const std::size_t removed = sim.remove_particles([&](Index i) {
+            if (kind[i] != kFluid)
+                return false;
+            for (const auto& S : structures_)
+                if ((pos[i].array() > S.lo.array() - half + e).all() &&
+                    (pos[i].array() < S.hi.array() + half - e).all())
+                    return true;
+            return false;
+        });
+        if (removed)
+            log::info("blocks: removed {} fluid particles inside structures", removed);
+    }
+
+    void initialize(Simulation& sim) override {
+        auto& st = sim.store();
+        const auto kind = st.kinds();
+        auto bid = st.get<std::int32_t>(block_id_);
+        for (std::size_t i = 0; i < st.size(); ++i)
+            if (kind[i] != kBlock)
+                bid[i] = -1;
+        nslots_ = bodies_.empty() ? 0 : bodies_.back().slot_end;
+        index_.assign(nslots_, 0);
+        rebuild_slots(st);
+        const auto pos = st.positions();
+        auto off = st.get<Vec3d>(offset_);
+        auto arm = st.get<Vec3d>(arm_);
+        const double m_particle_fluid = sim.param("mass");
+        for (auto& b : bodies_) {
+            const auto& S = structures_[b.structure];
+            std::vector<Vec3d> x;
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
+                x.push_back(pos[index_[s]]);
+            const double mp = S.density * dp_ * dp_ * dp_;
+            const auto mp_props = mass_properties(x, mp, dp_);
+            const auto frame = principal_frame(mp_props.inertia);
+            b.mass = mp_props.mass;
+            b.moments = frame.moments;
+            b.q = b.q_n = b.q_init = frame.q0;
+            b.R = b.R_n = b.R0 = mp_props.centre;
+            b.V = b.V_n = S.velocity;
+            b.L = b.L_n = mp_props.inertia * S.angular_velocity;
+            b.omega = angular_velocity(b.moments, b.q, b.L);
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
+                const Index i = index_[s];
+                arm[i] = pos[i] - b.R;
+                off[i] = b.q.conjugate() * arm[i];
+            }
+        }
+        auto vel = st.get<Vec3f>(velocity_);
+        for (std::uint32_t s = 0; s < nslots_; ++s) {
+            const Index i = index_[s];
+            const auto& b = bodies_[bid[i]];
+            vel[i] = (b.V + b.omega.cross(arm[i])).cast<float>();
+        }
+        springs_.assign(std::size_t(nslots_) * kMaxContacts, Spring{});
+        nsprings_.assign(nslots_, 0);
+        cand_.assign(std::size_t(nslots_) * kMaxContacts, Candidate{});
+        ncand_.assign(nslots_, 0);
+        contact_force_.assign(nslots_, Vec3d::Zero());
+        wall_contact_.assign(nslots_, Vec3d::Zero());
+        slot_limit_.assign(nslots_, DtLimit{});
+        neff_.assign(bodies_.size() * (bodies_.size() + 1), 0.0);
+        cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
+        (void)m_particle_fluid;
+        for (std::size_t s = 0; s < structures_.size(); ++s) {
+            const auto& S = structures_[s];
+            const auto& w = wall_laws_[s];
+            log::info("blocks: structure '{}': {} blocks, density {} kg/m3, E {:.3g} Pa, nu {}, "
+                      "k_n {:.4g} N/m^1.5, restitution {} (damping c {:.4f}; PHYSICS.md's linear "
+                      "rule would give {:.4f}), friction {} / floor {}",
+                      S.name, S.split[0] * S.split[1] * S.split[2], S.density, S.E, S.nu, w.kn,
+                      S.floor_restitution, w.c, linear_damping_for(S.floor_restitution), S.friction,
+                      S.floor_friction);
+        }
+    }
+
+    double initial_dt(const Simulation&) const override {
+        // The contact limit of the first step, before any contact was seen: a block of mass M
+        // meeting a wall with its largest face at its initial speed (at least the speed of a
+        // fall through dp).
+        double dt = std::numeric_limits<double>::infinity();
+        const double g = gravity_.norm();
+        for (const auto& b : bodies_) {
+            const auto& S = structures_[b.structure];
+            std::array<double, 3> n;
+            for (int a = 0; a < 3; ++a)
+                n[a] = std::max(1.0, std::floor((S.hi[a] - S.lo[a]) / dp_ / S.split[a]));
+            const double face = std::max({n[0] * n[1], n[1] * n[2], n[0] * n[2]});
+            const double v =
+                std::max(S.velocity.norm() + S.angular_velocity.norm() * (S.hi - S.lo).norm(),
+                         std::sqrt(2 * g * dp_) + 1e-3);
+            const double tc = hertz_contact_time(b.mass / face, wall_laws_[b.structure].kn, v);
+            dt = std::min(dt, tc / 40);
+        }
+        return dt;
+    }
+
+    void sample(Simulation& sim) override {
+        if (bodies_.empty() || !sim.writes_output())
+            return;
+        if (!blocks_csv_.is_open()) {
+            blocks_csv_ = CsvWriter(sim.out_dir() / "blocks.csv",
+                                    {"time_s", "block", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s",
+                                     "vz_m_s", "ax_m_s2", "ay_m_s2", "az_m_s2", "rotation_deg",
+                                     "displacement_m", "mass_kg"},
+                                    17);
+            std::vector<std::string> cols{"time_s", "target", "fx_N", "fy_N", "fz_N"};
+            if (wall_force_)
+                for (const char* c : {"jx_N_s", "jy_N_s", "jz_N_s"})
+                    cols.push_back(c);
+            forces_csv_ = CsvWriter(sim.out_dir() / "forces.csv", cols, 17);
+        }
+        const double t = sim.time();
+        for (std::size_t i = 0; i < bodies_.size(); ++i) {
+            const auto& b = bodies_[i];
+            blocks_csv_.row({t, double(i), b.R[0], b.R[1], b.R[2], b.V[0], b.V[1], b.V[2], b.A[0],
+                             b.A[1], b.A[2], b.rotation_deg(), (b.R - b.R0).norm(), b.mass});
+        }
+        // forces.csv: target = block id, -1 - s for structure s's total, -1000 for all blocks,
+        // -2000 for the walls (with wall_force; its jx.. columns are the impulse the walls gave
+        // fluid and blocks since t = 0).
+        const std::size_t extra = wall_force_ ? 3 : 0;
+        auto row = [&](double target, const Vec3d& f, const Vec3d& j) {
+            std::vector<double> r{t, target, f[0], f[1], f[2]};
+            for (std::size_t k = 0; k < extra; ++k)
+                r.push_back(j[k]);
+            forces_csv_.row(r);
+        };
+        Vec3d total = Vec3d::Zero();
+        std::vector<Vec3d> per(structures_.size(), Vec3d::Zero());
+        for (std::size_t i = 0; i < bodies_.size(); ++i) {
+            row(double(i), bodies_[i].F_fluid, Vec3d::Zero());
+            per[bodies_[i].structure] += bodies_[i].F_fluid;
+            total += bodies_[i].F_fluid;
+        }
+        for (std::size_t s = 0; s < per.size(); ++s)
+            row(-1.0 - double(s), per[s], Vec3d::Zero());
+        row(-1000, total, Vec3d::Zero());
+        if (wall_force_)
+            row(-2000, -walls_fluid_, wall_impulse_);
+    }
+
+    void report(const Simulation&, toml::table& m) override {
+        toml::table blocks;
+        double most = -1;
+        int most_id = -1;
+        for (std::size_t i = 0; i < bodies_.size(); ++i) {
+            const auto& b = bodies_[i];
+            const auto& S = structures_[b.structure];
+            blocks.insert(std::to_string(i),
+                          toml::table{{"structure", S.name},
+                                      {"cell", toml::array{b.cell[0], b.cell[1], b.cell[2]}},
+                                      {"mass", b.mass},
+                                      {"max_displacement", b.max_disp},
+                                      {"max_velocity", b.max_speed},
+                                      {"max_acceleration", b.max_acc},
+                                      {"max_rotation_deg", b.max_rot},
+                                      {"final_position", toml::array{b.R[0], b.R[1], b.R[2]}}});
+            if (b.max_disp > most) {
+                most = b.max_disp;
+                most_id = static_cast<int>(i);
+            }
+        }
+        m.insert("blocks", std::move(blocks));
+        if (most_id >= 0) {
+            m.insert("most_moved_block", most_id);
+            m.insert("max_block_displacement", most);
+        }
+        m.insert("peak_impact_force", peak_fluid_force_);
+    }
+
+private:
+    Structure read_structure(Simulation& sim, Section& t, int k) {
+        Structure S;
+        S.name = t.string("name", "structure" + std::to_string(k));
+        S.lo = t.vec3("min");
+        S.hi = t.vec3("max");
+        for (int a = 0; a < 3; ++a)
+            if (!(S.hi[a] > S.lo[a]))
+                t.fail("max", "must be greater than min on every axis");
+        const Domain& d = sim.domain();
+        for (int a = 0; a < 3; ++a)
+            if (S.lo[a] < d.lo[a] - 1e-12 || S.hi[a] > d.hi[a] + 1e-12)
+                t.fail("min",
+                       "the structure lies outside the domain on axis " + std::string(1, "xyz"[a]));
+        const Vec3d split = t.vec3("split", Vec3d(1, 1, 1));
+        for (int a = 0; a < 3; ++a) {
+            if (!(split[a] >= 1) || split[a] != std::floor(split[a]))
+                t.fail("split", "must be 3 integers >= 1 (blocks along x, y, z)");
+            S.split[a] = static_cast<long>(split[a]);
+        }
+        S.density = t.number("density");
+        if (!(S.density > 0))
+            t.fail("density", "must be > 0");
+        S.E = t.number("E");
+        if (!(S.E > 0))
+            t.fail("E", "must be > 0 (Pa)");
+        S.nu = t.number("nu");
+        if (!(S.nu >= 0 && S.nu < 0.5))
+            t.fail("nu", "must be in [0, 0.5)");
+        S.restitution = t.number("restitution", 0.5);
+        if (!(S.restitution > 0 && S.restitution <= 1))
+            t.fail("restitution", "must be in (0, 1]");
+        S.floor_restitution = t.number("floor_restitution", S.restitution);
+        if (!(S.floor_restitution > 0 && S.floor_restitution <= 1))
+            t.fail("floor_restitution", "must be in (0, 1]");
+        S.friction = t.number("friction", 0.5);
+        if (!(S.friction >= 0))
+            t.fail("friction", "must be >= 0");
+        S.floor_friction = t.number("floor_friction", S.friction);
+        if (!(S.floor_friction >= 0))
+            t.fail("floor_friction", "must be >= 0");
+        S.velocity = t.vec3("velocity", Vec3d::Zero());
+        S.angular_velocity = t.vec3("angular_velocity", Vec3d::Zero());
+        S.load = t.vec3("load", Vec3d::Zero());
+        S.load_start = t.number("load_start", 0.0);
+        for (const auto& o : structures_)
+            if (o.name == S.name)
+                t.fail("name", "'" + S.name + "' is used by another structure");
+        return S;
+    }
+
+    /// Slot -> store index, after particles were added or re-sorted.
+    void rebuild_slots(const ParticleStore& st) {
+        const auto kind = st.kinds();
+        const auto slot = st.get<std::int32_t>(slot_);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, st.size(), 4096), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i)
+                if (kind[i] == kBlock)
+                    index_[slot[i]] = static_cast<Index>(i);
+        });
+        generation_ = st.generation();
+    }
+
+    // --- blocks.fluid -----------------------------------------------------------------------
+    struct FluidKernel {
+        const BlocksModule& m;
+        std::span<const std::uint8_t> kind;
+        std::span<const Vec3f> vel;
+        std::span<const float> rho, pres, eta;
+        std::span<Vec3f> force;
+        float support2;
+        using Acc = Vec3f;
+        bool active(Index i) const {
+            return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
+        }
+        bool fluid_only(Index) const { return true; }
+        void begin(Index, Acc& a) const { a.setZero(); }
+        void pair(Index k, Index j, const Vec3d& dx, double r2, Acc& a) const {
+            const float r2f = static_cast<float>(r2);
+            if (r2f >= support2)
+                return;
+            // Exactly minus sph_pair's pressure + AV term on j from k.
+            a += sph_solid_term(m.sph_, m.kernel_, dx, r2, vel[k], vel[j], rho[k], rho[j], pres[k],
+                                pres[j]);
+            if (!eta.empty() && (kind[k] == kBlock || m.viscous_walls_)) {
+                // Exactly minus hbp.forces' no-slip wall term on j (Morris form with j's
+                // viscosity on both sides and the ghost velocity of k).
+                const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
+                a -= morris_term(static_cast<float>(m.sph_.mass), eta[j], eta[j], rho[j], rho[k],
+                                 Fw, r2f, static_cast<float>(m.eta2_),
+                                 vel[j] - ghost_velocity(vel[j], vel[k]));
+            }
+        }
+        /// The force is m_k = rho0 dp^3 (the fluid particle mass, PHYSICS.md §4) times the sum.
+        void end(Index k, const Acc& a) const { force[k] = static_cast<float>(m.sph_.mass) * a; }
+    };
+
+    void fluid(NodeContext& c) {
+        if (bodies_.empty() && !wall_force_)
+            return;
+        FluidKernel k{*this,
+                      c.read<std::uint8_t>(kind_),
+                      c.read<Vec3f>(velocity_),
+                      c.read<float>(rho_),
+                      c.read<float>(pressure_),
+                      viscous_ ? c.read<float>(viscosity_) : std::span<const float>{},
+                      c.write<Vec3f>(fluid_force_),
+                      static_cast<float>(kernel_.support() * kernel_.support())};
+        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+    }
+
+    // --- blocks.contacts ----------------------------------------------------------------------
+    struct ContactKernel {
+        BlocksModule& m;
+        std::span<const std::uint8_t> kind;
+        std::span<const std::uint64_t> id;
+        std::span<const std::int32_t> bid, slot;
+        std::span<const Vec3d> arm;
+        std::span<const Vec3f> normal;
+        const std::vector<Eigen::Matrix3d>& frames;
+        double r2max;
+        struct Acc {};
+        bool active(Index i) const { return kind[i] == kBlock; }
+        bool fluid_only(Index) const { return false; }
+        void begin(Index i, Acc&) const { m.ncand_[slot[i]] = 0; }
+        void pair(Index k, Index l, const Vec3d& dx, double r2, Acc&) const {
+            if (r2 >= r2max || kind[l] == kFluid || (kind[l] != kWall && kind[l] != kBlock))
+                return;
+            const int A = bid[k];
+            const Body& a = m.bodies_[A];
+            const Vec3d vk = a.V + a.omega.cross(arm[k]);
+            Candidate cd;
+            cd.partner_id = id[l];
+            if (kind[l] == kWall) {
+                cd.body = -1;
+                cd.g = wall_contact(dx, normal[l].cast<double>(), m.dp_);
+                cd.v = vk;
+            } else {
+                const int B = bid[l];
+                if (B == A)
+                    return;
+                cd.body = B;
+                cd.g = block_contact(dx, frames[std::min(A, B)], m.dp_);
+                const Body& b = m.bodies_[B];
+                cd.v = vk - (b.V + b.omega.cross(arm[l]));
+            }
+            // Touching, or about to (within dp/10, closing): the latter only limit dt.
+            if (!(cd.g.w > 0 &&
+                  (cd.g.delta > 0 || (cd.g.delta > -0.1 * m.dp_ && cd.v.dot(cd.g.n) < 0))))
+                return;
+            const std::uint32_t s = slot[k];
+            if (m.ncand_[s] >= kMaxContacts)
+                throw Error("blocks: particle " + std::to_string(id[k]) + " has more than " +
+                            std::to_string(kMaxContacts) + " contacts (overlapping structures?)");
+            m.cand_[std::size_t(s) * kMaxContacts + m.ncand_[s]++] = cd;
+        }
+        void end(Index, const Acc&) const {}
+    };
+
+    std::size_t neff_index(int A, int B) const {
+        // Canonical (lower id first) so that both sides of a pair read the same count.
+        const std::size_t nb = bodies_.size();
+        if (B < 0)
+            return std::size_t(A) * (nb + 1) + nb;
+        return std::size_t(std::min(A, B)) * (nb + 1) + std::size_t(std::max(A, B));
+    }
+
+    void contacts(NodeContext& c) {
+        if (bodies_.empty())
+            return;
+        auto& st = c.store();
+        if (st.generation() != generation_)
+            rebuild_slots(st);
+        const bool corr = c.phase() == Phase::corrector;
+        const double dt = c.step().dt;
+        std::vector<Eigen::Matrix3d>& frames = frames_;
+        frames.resize(bodies_.size());
+        for (std::size_t b = 0; b < bodies_.size(); ++b)
+            frames[b] = bodies_[b].turn().toRotationMatrix();
+        const auto slot = c.read<std::int32_t>(slot_);
+        const auto bid = c.read<std::int32_t>(block_id_);
+        ContactKernel k{*this, c.read<std::uint8_t>(kind_),
+                        // id is never written during a step (engine-owned, set at creation).
+                        std::as_const(st).get<std::uint64_t>(id_), bid, slot, c.read<Vec3d>(arm_),
+                        c.read<Vec3f>(normal_), frames, 3.0 * dp_ * dp_ * (1 + 1e-9)};
+        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+
+        // Touching weight per pair of bodies (and body-wall): each contact gets the pair's
+        // reduced mass divided by it, so a face of many contacts restitutes like one contact.
+        const std::size_t nb = bodies_.size();
+        std::fill(neff_.begin(), neff_.end(), 0.0);
+        tbb::parallel_for(std::size_t(0), nb, [&](std::size_t A) {
+            const Body& a = bodies_[A];
+            for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
+                for (int q = 0; q < ncand_[s]; ++q) {
+                    const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    // Row A owns pairs with B > A and walls: written by this task only.
+                    if (cd.g.touching() && (cd.body < 0 || cd.body > int(A)))
+                        neff_[neff_index(int(A), cd.body)] += cd.g.w;
+                }
+        });
+
+        const double inv_cfl = 1.0 / cfl_;
+        const std::size_t ns = structures_.size();
+        tbb::parallel_for(tbb::blocked_range<std::uint32_t>(0, nslots_, 256), [&](const auto& r) {
+            for (std::uint32_t s = r.begin(); s < r.end(); ++s) {
+                const Index i = index_[s];
+                const int A = bid[i];
+                const Body& a = bodies_[A];
+                Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero();
+                DtLimit lim;
+                Spring* keep = &springs_[std::size_t(s) * kMaxContacts];
+                Spring old[kMaxContacts];
+                const int nold = nsprings_[s];
+                std::copy(keep, keep + nold, old);
+                int nkeep = 0;
+                for (int q = 0; q < ncand_[s]; ++q) {
+                    const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    const ContactLaw& law = cd.body < 0
+                                                ? wall_laws_[a.structure]
+                                                : laws_[std::size_t(a.structure) * ns +
+                                                        std::size_t(bodies_[cd.body].structure)];
+                    double mstar = a.mass;
+                    if (cd.body >= 0) {
+                        const double mb = bodies_[cd.body].mass;
+                        mstar = a.mass * mb / (a.mass + mb);
+                    }
+                    const double vn = cd.v.dot(cd.g.n);
+                    if (!cd.g.touching()) {
+                        // Closing in: limit dt by the impact it is about to make (one
+                        // contact's share of the face is not known yet: use the body mass
+                        // over the face weight seen so far, at least one).
+                        const double n = std::max(1.0, neff_[neff_index(A, cd.body)]);
+                        const double tc = hertz_contact_time(mstar / n, law.kn, vn);
+                        take(lim, tc / 40 * inv_cfl, cd.partner_id);
+                        continue;
+                    }
+                    mstar /= neff_[neff_index(A, cd.body)];
+                    Vec3d xi = Vec3d::Zero();
+                    for (int o = 0; o < nold; ++o)
+                        if (old[o].partner_id == cd.partner_id) {
+                            xi = tangent_spring(old[o].xi, cd.g.n);
+                            break;
+                        }
+                    const auto cf =
+                        contact_force(law, cd.g, cd.v, mstar, xi, corr ? 0.5 * dt : 0, dt);
+                    f += cf.f;
+                    if (cd.body < 0)
+                        fw += cf.f;
+                    if (corr)
+                        keep[nkeep++] = {cd.partner_id, cf.xi};
+                    const double v =
+                        std::max(std::abs(vn), hertz_overlap_speed(mstar, law.kn, cd.g.delta));
+                    take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, cd.partner_id);
+                }
+                if (corr)
+                    nsprings_[s] = nkeep; // the springs of the step are committed here only
+                contact_force_[s] = f;
+                wall_contact_[s] = fw;
+                slot_limit_[s] = lim;
+            }
+        });
+        DtLimit lim;
+        for (std::uint32_t s = 0; s < nslots_; ++s)
+            if (slot_limit_[s].dt < lim.dt)
+                lim = slot_limit_[s];
+        *limit_ = lim;
+    }
+
+    static void take(DtLimit& lim, double dt, std::uint64_t id) {
+        if (dt < lim.dt || (dt == lim.dt && id < lim.id))
+            lim = {dt, id};
+    }
+
+    // --- blocks.sum ---------------------------------------------------------------------------
+    void sum(NodeContext& c) {
+        const auto ff = c.read<Vec3f>(fluid_force_);
+        const auto arm = c.read<Vec3d>(arm_);
+        tbb::parallel_for(std::size_t(0), bodies_.size(), [&](std::size_t bi) {
+            Body& b = bodies_[bi];
+            Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), Ff = Vec3d::Zero(), Fw = Vec3d::Zero();
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
+                const Index i = index_[s];
+                const Vec3d fl = ff[i].cast<double>();
+                const Vec3d f = fl + contact_force_[s];
+                F += f;
+                T += arm[i].cross(f);
+                Ff += fl;
+                Fw += wall_contact_[s];
+            }
+            b.F = F;
+            b.T = T;
+            b.F_fluid = Ff;
+            b.F_wall = Fw;
+        });
+        if (wall_force_) {
+            const auto kind = c.read<std::uint8_t>(kind_);
+            walls_fluid_ = tbb::parallel_deterministic_reduce(
+                tbb::blocked_range<std::size_t>(0, ff.size(), 4096), Vec3d(Vec3d::Zero()),
+                [&](const auto& r, Vec3d acc) {
+                    for (std::size_t i = r.begin(); i < r.end(); ++i)
+                        if (kind[i] == kWall)
+                            acc += ff[i].cast<double>();
+                    return acc;
+                },
+                [](const Vec3d& x, const Vec3d& y) { return Vec3d(x + y); });
+        }
+    }
+
+    // --- blocks.integrate ---------------------------------------------------------------------
+    void integrate(NodeContext& c) {
+        if (bodies_.empty())
+            return;
+        const bool pred = c.phase() == Phase::predictor;
+        const double dt = c.step().dt;
+        const double t_mid = c.step().time + 0.5 * dt;
+        for (auto& b : bodies_) {
+            const auto& S = structures_[b.structure];
+            const Vec3d load = t_mid >= S.load_start ? S.load : Vec3d::Zero();
+            const Vec3d A = (b.F + load) / b.mass + gravity_;
+            if (pred) {
+                b.R_n = b.R;
+                b.V_n = b.V;
+                b.L_n = b.L;
+                b.q_n = b.q;
+                b.V = b.V_n + 0.5 * dt * A;
+                b.R = b.R_n + 0.5 * dt * b.V_n;
+                b.L = b.L_n + 0.5 * dt * b.T;
+                b.q = free_rotation(b.moments, b.q_n, b.L_n, 0.5 * dt);
+            } else {
+                b.V = b.V_n + dt * A;
+                b.R = b.R_n + 0.5 * dt * (b.V_n + b.V);
+                const Vec3d Lh = b.L_n + 0.5 * dt * b.T;
+                b.q = free_rotation(b.moments, b.q_n, Lh, dt);
+                b.L = Lh + 0.5 * dt * b.T;
+                b.A = A;
+                b.max_disp = std::max(b.max_disp, (b.R - b.R0).norm());
+                b.max_speed = std::max(b.max_speed, b.V.norm());
+                b.max_acc = std::max(b.max_acc, A.norm());
+                b.max_rot = std::max(b.max_rot, b.rotation_deg());
+            }
+            b.omega = angular_velocity(b.moments, b.q, b.L);
+        }
+        if (!pred) {
+            Vec3d total = Vec3d::Zero();
+            for (const auto& b : bodies_)
+                total += b.F_fluid;
+            peak_fluid_force_ = std::max(peak_fluid_force_, total.norm());
+            if (wall_force_) {
+                // Impulse of the walls on fluid and blocks: the corrector's rates advance the
+                // step (symplectic), so dt times this half-step's forces.
+                Vec3d fw = -walls_fluid_;
+                for (const auto& b : bodies_)
+                    fw += b.F_wall;
+                wall_impulse_ += dt * fw;
+            }
+        }
+        auto pos = c.write<Vec3d>(pos_);
+        auto vel = c.write<Vec3f>(velocity_);
+        auto arm = c.write<Vec3d>(arm_);
+        const auto off = c.read<Vec3d>(offset_);
+        const Domain& dom = sim_->domain();
+        tbb::parallel_for(std::size_t(0), bodies_.size(), [&](std::size_t bi) {
+            const Body& b = bodies_[bi];
+            const Eigen::Matrix3d Q = b.q.toRotationMatrix();
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
+                const Index i = index_[s];
+                arm[i] = Q * off[i];
+                pos[i] = dom.wrap(b.R + arm[i]);
+                vel[i] = (b.V + b.omega.cross(arm[i])).cast<float>();
+            }
+        });
+    }
+
+    Simulation* sim_ = nullptr;
+    double dp_ = 0, h_ = 0, cfl_ = 0.2, eta2_ = 0;
+    Vec3d gravity_ = Vec3d::Zero();
+    bool wall_force_ = false, viscous_ = false, viscous_walls_ = false;
+    SphParams sph_;
+    WendlandC2 kernel_;
+    std::vector<Structure> structures_;
+    std::vector<ContactLaw> laws_, wall_laws_;
+    std::vector<Body> bodies_;
+    std::uint32_t nslots_ = 0;
+    std::vector<Index> index_; ///< slot -> store index
+    std::uint64_t generation_ = ~std::uint64_t(0);
+    std::vector<Candidate> cand_;
+    std::vector<int> ncand_;
+    std::vector<Spring> springs_;
+    std::vector<int> nsprings_;
+    std::vector<Vec3d> contact_force_, wall_contact_;
+    std::vector<DtLimit> slot_limit_;
+    std::vector<double> neff_;
+    std::vector<Eigen::Matrix3d> frames_;
+    DtLimit* limit_ = nullptr;
+    Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
+    double peak_fluid_force_ = 0;
+    CsvWriter blocks_csv_, forces_csv_;
+    FieldId velocity_ = 0, rho_ = 0, pressure_ = 0, pos_ = 0, kind_ = 0, id_ = 0, block_id_ = 0,
+            slot_ = 0, offset_ = 0, arm_ = 0, fluid_force_ = 0, normal_ = 0, viscosity_ = 0;
+};
+
+} // namespace
+
+void register_module_blocks(Registry& r) {
+    r.add("blocks", [] { return std::make_unique<BlocksModule>(); });
+}
+
+} // namespace sabo

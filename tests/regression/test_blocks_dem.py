@@ -1,0 +1,138 @@
+"""Rigid blocks without fluid (PHYSICS.md §4): a block resting on the floor, a block sliding on
+a slope with friction, a block dropped on the floor, two stacked blocks with and without a
+lateral push. Cases are written here (DEM only: no fluid box, sph.c0 given)."""
+import math
+import os
+
+import numpy as np
+
+from common import Checks, out_dir, run, run_json, series
+
+c = Checks()
+DP = 0.02
+G = 9.81
+# A soft material keeps the contact time step (t_c / 40) near 1e-4 s; friction, restitution and
+# the sliding law do not depend on E.
+MATERIAL = 'density = 2400.0\nE = 1e8\nnu = 0.3\n'
+
+
+def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002):
+    d = out_dir("blocks_dem_" + name)
+    os.makedirs(d, exist_ok=True)
+    text = f'''[case]
+name = "{name}"
+end_time = {end}
+output_interval = {end / 4}
+sample_interval = {sample}
+modules = ["sph", "boundary", "symplectic", "blocks", "cfl"]
+[domain]
+min = [-0.1, -0.1, -0.1]
+max = [1.1, 0.5, 0.6]
+[sph]
+dp = {DP}
+c0 = 20.0
+gravity = [{gravity[0]!r}, {gravity[1]!r}, {gravity[2]!r}]
+[boundary]
+layers = 2
+[[boundary.tank]]
+min = [0.0, 0.0, 0.0]
+max = [1.0, 0.4, 0.4]
+walls = ["z-"]
+'''
+    for s in structures:
+        text += "[[structure]]\n" + MATERIAL + s + "\n"
+    path = os.path.join(d, "case.toml")
+    with open(path, "w") as f:
+        f.write(text)
+    run(["run", path, "--out", d, "--quiet"])
+    return d
+
+
+def block(d, b):
+    s = series(os.path.join(d, "blocks.csv"))
+    idx = [i for i, x in enumerate(s["block"]) if x == b]
+    return {k: np.array([v[i] for i in idx]) for k, v in s.items()}
+
+
+# --- Resting block: settles by the Hertz overlap, then neither drifts nor jitters ----------
+d = dem_case("rest", ['min = [0.1, 0.1, 0.0]\nmax = [0.2, 0.2, 0.1]'])
+b = block(d, 0)
+late = b["time_s"] >= 0.1
+pos = np.stack([b["x_m"], b["y_m"], b["z_m"]], axis=1)[late]
+wander = np.max(np.linalg.norm(pos - pos[0], axis=1))
+c.check(wander < 1e-3 * DP, f"resting block moves {wander / DP:.2e} dp after settling (< 1e-3 dp)")
+# Static overlap: the weight on 25 bottom contacts of k_n delta^1.5 each (flat floor weights
+# sum to one per particle), k_n = 4/3 E* sqrt(dp/4), E* = E / (2 (1 - nu^2)).
+kn = 4 / 3 * (1e8 / (2 * (1 - 0.09))) * math.sqrt(DP / 4)
+M = 2400 * 0.1 ** 3
+delta = (M * G / (25 * kn)) ** (2 / 3)
+sink = 0.05 - pos[-1][2]
+# 1 %: the run ends at rest to ~1e-12 m; the tolerance only allows for the damped residue.
+c.check(abs(sink / delta - 1) < 0.01,
+        f"static overlap {sink:.4e} m vs Hertz {delta:.4e} m (within 1 %)")
+
+# --- Slope: gravity tilted by theta; mu below tan(theta) slides, above holds --------------
+for theta_deg, mu in ((30.0, 0.3), (20.0, 0.25), (30.0, 0.7)):
+    th = math.radians(theta_deg)
+    d = dem_case(f"slope_{theta_deg:.0f}_{mu}",
+                 [f'min = [0.1, 0.1, 0.0]\nmax = [0.2, 0.2, 0.1]\nfloor_friction = {mu}'],
+                 gravity=(G * math.sin(th), 0.0, -G * math.cos(th)), end=0.3)
+    b = block(d, 0)
+    a_exp = max(0.0, G * (math.sin(th) - mu * math.cos(th)))
+    sel = b["time_s"] >= 0.05  # after the contact has settled (about 0.01 s)
+    a_fit = np.polyfit(b["time_s"][sel], b["vx_m_s"][sel], 1)[0]
+    if a_exp > 0:
+        c.check(abs(a_fit / a_exp - 1) < 0.02,
+                f"slope {theta_deg} deg, mu {mu}: a = {a_fit:.4f} m/s^2 vs g (sin - mu cos) = "
+                f"{a_exp:.4f} (within 2 %)")
+    else:
+        # Sticking: once the contact has taken the load (the tangential springs deflect by
+        # ~0.015 dp while the normal force builds up, then ring down over ~0.1 s), the block
+        # stays put.
+        x = b["x_m"][b["time_s"] >= 0.1]
+        moved = np.max(np.abs(x - x[0]))
+        c.check(moved < 1e-3 * DP,
+                f"slope {theta_deg} deg, mu {mu} > tan: block holds (moves {moved / DP:.2e} dp "
+                "after 0.1 s, < 1e-3 dp)")
+
+# --- Restitution: dropped from 0.05 m, the block rebounds with e --------------------------
+for e in (0.5, 0.8):
+    d = dem_case(f"drop_{e}", [f'min = [0.1, 0.1, 0.05]\nmax = [0.2, 0.2, 0.15]\nrestitution = {e}'],
+                 end=0.16, sample=0.0002)
+    b = block(d, 0)
+    i = int(np.argmin(b["vz_m_s"]))
+    v_in = -b["vz_m_s"][i]
+    v_out = np.max(b["vz_m_s"][i:])
+    c.check(abs(v_out / v_in / e - 1) < 0.10,
+            f"drop: impact {v_in:.3f} m/s, rebound {v_out:.3f} m/s, e = {v_out / v_in:.3f} vs "
+            f"{e} (within 10 %)")
+
+# --- Two stacked blocks: they stay stacked; a push above mu N slides the top one -----------
+W = 2400 * 0.1 ** 3 * G  # weight of one block
+for factor in (0.8, 1.2):
+    d = dem_case(f"stack_{factor}", [
+        'name = "bottom"\nmin = [0.1, 0.1, 0.0]\nmax = [0.2, 0.2, 0.1]\nfloor_friction = 0.6',
+        f'name = "top"\nmin = [0.1, 0.1, 0.1]\nmax = [0.2, 0.2, 0.2]\nfriction = 0.5\n'
+        f'load = [{factor * 0.5 * W!r}, 0.0, 0.0]\nload_start = 0.1'], end=0.3)
+    bot, top = block(d, 0), block(d, 1)
+    before = top["time_s"] < 0.1
+    rel = (top["x_m"] - bot["x_m"]) - (top["x_m"][0] - bot["x_m"][0])
+    still = np.max(np.abs(rel[before]))
+    c.check(still < 1e-3 * DP, f"stack: before the push the top block moves {still / DP:.1e} dp "
+            "on the bottom one (< 1e-3 dp)")
+    if factor > 1:
+        # The top block's friction is the mean of the two structures' block-block friction.
+        mu = (0.5 + 0.5) / 2
+        a_exp = (factor * 0.5 * W - mu * W) / (W / G)
+        sel = (top["time_s"] > 0.12) & (top["time_s"] < 0.25)
+        a_fit = np.polyfit(top["time_s"][sel], top["vx_m_s"][sel] - bot["vx_m_s"][sel], 1)[0]
+        c.check(rel[-1] > 0.5 * DP and abs(a_fit / a_exp - 1) < 0.05,
+                f"push 1.2 mu N: the top block slides {rel[-1] / DP:.2f} dp, a = {a_fit:.3f} vs "
+                f"(F - mu N) / M = {a_exp:.3f} m/s^2 (within 5 %)")
+    else:
+        c.check(np.max(np.abs(rel)) < 0.05 * DP,
+                f"push 0.8 mu N: the top block stays (moves {np.max(np.abs(rel)) / DP:.3f} dp, "
+                "elastic, < 0.05 dp)")
+    c.check(np.max(np.abs(bot["x_m"] - bot["x_m"][0])) < 0.05 * DP,
+            f"push {factor} mu N: the bottom block holds on the floor (mu 0.6)")
+c.done()
