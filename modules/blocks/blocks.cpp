@@ -379,11 +379,13 @@ public:
         if (bodies_.empty() || !sim.writes_output())
             return;
         if (!blocks_csv_.is_open()) {
-            blocks_csv_ = CsvWriter(sim.out_dir() / "blocks.csv",
-                                    {"time_s", "block", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s",
-                                     "vz_m_s", "ax_m_s2", "ay_m_s2", "az_m_s2", "rotation_deg",
-                                     "displacement_m", "mass_kg"},
-                                    17);
+            blocks_csv_ = CsvWriter(
+                sim.out_dir() / "blocks.csv",
+                {"time_s",         "block",     "x_m",      "y_m",      "z_m",      "vx_m_s",
+                 "vy_m_s",         "vz_m_s",    "ax_m_s2",  "ay_m_s2",  "az_m_s2",  "rotation_deg",
+                 "displacement_m", "mass_kg",   "wx_rad_s", "wy_rad_s", "wz_rad_s", "Lx_kg_m2_s",
+                 "Ly_kg_m2_s",     "Lz_kg_m2_s"},
+                17);
             std::vector<std::string> cols{"time_s", "target", "fx_N", "fy_N", "fz_N"};
             if (wall_force_)
                 for (const char* c : {"jx_N_s", "jy_N_s", "jz_N_s"})
@@ -393,8 +395,26 @@ public:
         const double t = sim.time();
         for (std::size_t i = 0; i < bodies_.size(); ++i) {
             const auto& b = bodies_[i];
-            blocks_csv_.row({t, double(i), b.R[0], b.R[1], b.R[2], b.V[0], b.V[1], b.V[2], b.A[0],
-                             b.A[1], b.A[2], b.rotation_deg(), (b.R - b.R0).norm(), b.mass});
+            blocks_csv_.row({t,
+                             double(i),
+                             b.R[0],
+                             b.R[1],
+                             b.R[2],
+                             b.V[0],
+                             b.V[1],
+                             b.V[2],
+                             b.A[0],
+                             b.A[1],
+                             b.A[2],
+                             b.rotation_deg(),
+                             (b.R - b.R0).norm(),
+                             b.mass,
+                             b.omega[0],
+                             b.omega[1],
+                             b.omega[2],
+                             b.L[0],
+                             b.L[1],
+                             b.L[2]});
         }
         // forces.csv: target = block id, -1 - s for structure s's total, -1000 for all blocks,
         // -2000 for the walls (with wall_force; its jx.. columns are the impulse the walls gave

@@ -16,7 +16,7 @@ G = 9.81
 MATERIAL = 'density = 2400.0\nE = 1e8\nnu = 0.3\n'
 
 
-def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002):
+def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002, steps=None):
     d = out_dir("blocks_dem_" + name)
     os.makedirs(d, exist_ok=True)
     text = f'''[case]
@@ -44,7 +44,7 @@ walls = ["z-"]
     path = os.path.join(d, "case.toml")
     with open(path, "w") as f:
         f.write(text)
-    run(["run", path, "--out", d, "--quiet"])
+    run(["run", path, "--out", d, "--quiet"] + (["--steps", str(steps)] if steps else []))
     return d
 
 
@@ -135,4 +135,41 @@ for factor in (0.8, 1.2):
                 "elastic, < 0.05 dp)")
     c.check(np.max(np.abs(bot["x_m"] - bot["x_m"][0])) < 0.05 * DP,
             f"push {factor} mu N: the bottom block holds on the floor (mu 0.6)")
+# --- Torque-free asymmetric block: |L| and energy kept over 1e4 steps, precession, rigidity ---
+d = dem_case("spin", ['min = [0.4, 0.1, 0.2]\nmax = [0.46, 0.18, 0.3]\n'
+                      'angular_velocity = [0.5, 10.0, 0.8]'],
+             gravity=(0.0, 0.0, 0.0), end=100.0, sample=0.05, steps=10000)
+b = block(d, 0)
+w = np.stack([b["wx_rad_s"], b["wy_rad_s"], b["wz_rad_s"]], axis=1)
+L = np.stack([b["Lx_kg_m2_s"], b["Ly_kg_m2_s"], b["Lz_kg_m2_s"]], axis=1)
+E = 0.5 * np.sum(w * L, axis=1)
+steps = run_json(d)["steps"]
+dL = np.max(np.abs(np.linalg.norm(L, axis=1) / np.linalg.norm(L[0]) - 1))
+dE = np.max(np.abs(E / E[0] - 1))
+c.check(steps == 10000 and dL < 1e-6 and dE < 1e-6,
+        f"free rotation: over {steps} steps |L| drifts {dL:.1e}, kinetic energy {dE:.1e} (< 1e-6)")
+# Precession: the part of the angular velocity across L turns about L (L itself is fixed).
+Lh = L[0] / np.linalg.norm(L[0])
+wp = w - np.outer(w @ Lh, Lh)
+cosang = wp @ wp[0] / (np.linalg.norm(wp, axis=1) * np.linalg.norm(wp[0]))
+turn = np.max(np.arccos(np.clip(cosang, -1, 1)))
+c.check(turn > 1.0, f"free rotation: the angular velocity precesses about L (its part across L "
+        f"turns by up to {turn:.2f} rad)")
+import glob
+import h5py
+
+
+def block_points(f):
+    with h5py.File(f) as h:
+        sel = h["kind"][:] == 2
+        order = np.argsort(h["id"][:][sel])
+        return h["position"][:][sel][order]
+
+
+snaps = sorted(glob.glob(d + "/particles_*.h5"))
+x0, x1 = block_points(snaps[0]), block_points(snaps[-1])
+d0 = np.linalg.norm(x0[:, None] - x0[None], axis=2)
+d1 = np.linalg.norm(x1[:, None] - x1[None], axis=2)
+c.check(np.max(np.abs(d1 - d0)) < 1e-12,
+        f"free rotation: particle distances kept to {np.max(np.abs(d1 - d0)):.1e} m (rigid, < 1e-12)")
 c.done()
