@@ -14,8 +14,8 @@
 namespace sabo {
 
 namespace {
-const std::vector<std::string> kDefaultModules = {"sph", "boundary", "hbp", "symplectic", "cfl",
-                                                  "probes"};
+const std::vector<std::string> kDefaultModules = {"sph",        "boundary", "hbp",
+                                                  "symplectic", "cfl",      "probes"};
 
 std::string hms(double s) {
     if (!std::isfinite(s) || s < 0)
@@ -366,10 +366,11 @@ bool Simulation::run() {
         std::filesystem::create_directories(out_dir_);
         writer_ = std::make_unique<SnapshotWriter>(out_dir_);
     }
-    log::info(
-        "case '{}': {} particles ({} fluid, {} boundary), {} threads, executor {}, output in {}",
-        case_name_, store_.size(), store_.count(Kind::fluid), store_.count(Kind::boundary),
-        tbb::this_task_arena::max_concurrency(), options_.executor, out_dir_.string());
+    log::info("case '{}': {} particles ({} fluid, {} boundary, {} block), {} threads, executor {}, "
+              "output in {}",
+              case_name_, store_.size(), store_.count(Kind::fluid), store_.count(Kind::boundary),
+              store_.count(Kind::block), tbb::this_task_arena::max_concurrency(), options_.executor,
+              out_dir_.string());
     try {
         for (auto& m : modules_)
             m->sample(*this);

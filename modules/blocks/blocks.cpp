@@ -27,6 +27,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include <map>
 #include <numbers>
 
 namespace sabo {
@@ -274,6 +275,7 @@ public:
 
     /// Fluid particles where the blocks are (closer than dp/2 to a block's box) are removed.
     void resolve_overlaps(Simulation& sim) override {
+        check_overlaps(sim);
         const auto& st = sim.store();
         const double e = 1e-9 * dp_, half = 0.5 * dp_;
         const auto kind = st.kinds();
@@ -295,6 +297,7 @@ public:
         auto& st = sim.store();
         const auto kind = st.kinds();
         auto bid = st.get<std::int32_t>(block_id_);
+        // Block particles got their id at creation; every other particle is -1.
         for (std::size_t i = 0; i < st.size(); ++i)
             if (kind[i] != kBlock)
                 bid[i] = -1;
@@ -481,8 +484,8 @@ private:
         const Domain& d = sim.domain();
         for (int a = 0; a < 3; ++a)
             if (S.lo[a] < d.lo[a] - 1e-12 || S.hi[a] > d.hi[a] + 1e-12)
-                t.fail("min",
-                       "the structure lies outside the domain on axis " + std::string(1, "xyz"[a]));
+                t.fail(S.lo[a] < d.lo[a] - 1e-12 ? "min" : "max",
+                       "lies outside the domain on axis " + std::string(1, "xyz"[a]));
         const Vec3d split = t.vec3("split", Vec3d(1, 1, 1));
         for (int a = 0; a < 3; ++a) {
             if (!(split[a] >= 1) || split[a] != std::floor(split[a]))
@@ -831,6 +834,7 @@ private:
         auto arm = c.write<Vec3d>(arm_);
         const auto off = c.read<Vec3d>(offset_);
         const Domain& dom = sim_->domain();
+        outside_.assign(bodies_.size(), 0);
         tbb::parallel_for(std::size_t(0), bodies_.size(), [&](std::size_t bi) {
             const Body& b = bodies_[bi];
             const Eigen::Matrix3d Q = b.q.toRotationMatrix();
@@ -839,8 +843,66 @@ private:
                 arm[i] = Q * off[i];
                 pos[i] = dom.wrap(b.R + arm[i]);
                 vel[i] = (b.V + b.omega.cross(arm[i])).cast<float>();
+                outside_[bi] |= !dom.inside(pos[i]);
             }
         });
+        // A block is never dropped piecemeal like an escaping fluid particle: leaving the
+        // domain stops the run.
+        for (std::size_t bi = 0; bi < bodies_.size(); ++bi)
+            if (outside_[bi]) {
+                const Body& b = bodies_[bi];
+                throw Error("block " + std::to_string(bi) + " of structure '" +
+                            structures_[b.structure].name + "' left the domain at t = " +
+                            std::to_string(c.step().time) + " s (centre at " +
+                            std::to_string(b.R[0]) + ", " + std::to_string(b.R[1]) + ", " +
+                            std::to_string(b.R[2]) + " m): enlarge [domain] or add walls");
+            }
+    }
+
+    /// Block particles closer than dp to a wall particle or to a particle of another block at
+    /// t = 0 mean overlapping geometry (the contact would explode): an error naming both.
+    void check_overlaps(const Simulation& sim) const {
+        const auto& st = sim.store();
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        const auto bid = st.get<std::int32_t>(block_id_);
+        const double cell = dp_;
+        auto key = [&](const Vec3d& x) {
+            const Vec3d c = ((x - sim.domain().lo) / cell).array().floor();
+            return std::array<long, 3>{long(c[0]), long(c[1]), long(c[2])};
+        };
+        std::map<std::array<long, 3>, std::vector<Index>> grid;
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind[i] == kWall || kind[i] == kBlock)
+                grid[key(pos[i])].push_back(i);
+        const double lim2 = dp_ * dp_ * (1 - 1e-6);
+        for (const auto& [k, list] : grid)
+            for (Index i : list) {
+                if (kind[i] != kBlock)
+                    continue;
+                for (long dz = -1; dz <= 1; ++dz)
+                    for (long dy = -1; dy <= 1; ++dy)
+                        for (long dx = -1; dx <= 1; ++dx) {
+                            auto it = grid.find({k[0] + dx, k[1] + dy, k[2] + dz});
+                            if (it == grid.end())
+                                continue;
+                            for (Index j : it->second) {
+                                if (j == i || (kind[j] == kBlock && bid[j] == bid[i]))
+                                    continue;
+                                if ((pos[i] - pos[j]).squaredNorm() >= lim2)
+                                    continue;
+                                const auto& S = structures_[bodies_[bid[i]].structure];
+                                const std::string other =
+                                    kind[j] == kWall
+                                        ? std::string("a wall")
+                                        : "structure '" +
+                                              structures_[bodies_[bid[j]].structure].name + "'";
+                                throw Error(sim.config().file() + ": structure '" + S.name +
+                                            "' overlaps " + other +
+                                            " (particles closer than dp): move it clear");
+                            }
+                        }
+            }
     }
 
     Simulation* sim_ = nullptr;
@@ -863,6 +925,7 @@ private:
     std::vector<DtLimit> slot_limit_;
     std::vector<double> neff_;
     std::vector<Eigen::Matrix3d> frames_;
+    std::vector<char> outside_;
     DtLimit* limit_ = nullptr;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;

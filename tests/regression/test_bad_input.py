@@ -40,4 +40,17 @@ attempt("coulomb_no_mu", rheo.replace("tau_y = 10.0", "tau_y = 10.0\neta_max = 5
         r"coulomb_no_mu\.toml:\d+: key 'boundary\.mu_base' .*required", ["--set", "boundary.basal=coulomb"])
 attempt("newtonian_with_m", rheo.replace('"bingham"', '"newtonian"').replace("tau_y = 10.0", "m = 10.0"),
         r"newtonian_with_m\.toml:\d+: unknown key 'fluid\.rheology\.m'")
+# Structures (blocks): material range, geometry outside the domain or overlapping walls or
+# each other, a split finer than the particles.
+blk = open(case("floating_block")).read()
+attempt("structure_nu", blk.replace("nu = 0.3", "nu = 0.7"), r"structure_nu\.toml:\d+: key 'structure\[0\]\.nu' must be in \[0, 0\.5\)")
+attempt("structure_outside", blk.replace("max = [0.4, 0.08, 0.42]", "max = [0.4, 0.08, 0.6]"),
+        r"structure_outside\.toml:\d+: key 'structure\[0\]\.max' lies outside the domain on axis z")
+attempt("structure_in_wall", blk.replace("min = [0.2, 0.0, 0.22]", "min = [0.2, 0.0, -0.01]"),
+        r"structure_in_wall\.toml: structure 'float' overlaps a wall")
+attempt("structures_overlap", blk + blk[blk.index("[[structure]]"):blk.index("[[probe]]")].replace(
+    '"float"', '"other"').replace("min = [0.2, 0.0, 0.22]", "min = [0.3, 0.0, 0.3]"),
+        r"structures_overlap\.toml: structure '(float|other)' overlaps structure '(float|other)'")
+attempt("structure_split", blk.replace("nu = 0.3", "nu = 0.3\nsplit = [20, 1, 1]"),
+        r"structure_split\.toml: structure 'float' is 10 particles along x, fewer than its split 20")
 c.done()

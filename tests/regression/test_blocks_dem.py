@@ -16,7 +16,8 @@ G = 9.81
 MATERIAL = 'density = 2400.0\nE = 1e8\nnu = 0.3\n'
 
 
-def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002, steps=None):
+def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002, steps=None,
+             check=True):
     d = out_dir("blocks_dem_" + name)
     os.makedirs(d, exist_ok=True)
     text = f'''[case]
@@ -44,8 +45,9 @@ walls = ["z-"]
     path = os.path.join(d, "case.toml")
     with open(path, "w") as f:
         f.write(text)
-    run(["run", path, "--out", d, "--quiet"] + (["--steps", str(steps)] if steps else []))
-    return d
+    p = run(["run", path, "--out", d, "--quiet"] + (["--steps", str(steps)] if steps else []),
+            check=check)
+    return d if check else (d, p)
 
 
 def block(d, b):
@@ -172,4 +174,10 @@ d0 = np.linalg.norm(x0[:, None] - x0[None], axis=2)
 d1 = np.linalg.norm(x1[:, None] - x1[None], axis=2)
 c.check(np.max(np.abs(d1 - d0)) < 1e-12,
         f"free rotation: particle distances kept to {np.max(np.abs(d1 - d0)):.1e} m (rigid, < 1e-12)")
+# --- A block thrown out of the domain stops the run with a message naming it ----------------
+d, p = dem_case("escape", ['min = [0.1, 0.1, 0.2]\nmax = [0.2, 0.2, 0.3]\nvelocity = [0.0, 0.0, 3.0]'],
+                check=False)
+last = p.stderr.strip().splitlines()[-1]
+c.check(p.returncode != 0 and "block 0 of structure 'structure0' left the domain" in last
+        and run_json(d)["status"] == "failed", f"escaping block: exit {p.returncode}, {last!r}")
 c.done()
