@@ -266,6 +266,10 @@ public:
                                     st.get<std::int32_t>(block_id_)[p] = id;
                                     st.get<std::int32_t>(slot_)[p] =
                                         static_cast<std::int32_t>(slot++);
+                                    // Only particles on the block's surface can touch another
+                                    // body: the contact search skips the others.
+                                    surface_.push_back(i == i0 || i == i1 - 1 || j == j0 ||
+                                                       j == j1 - 1 || k == k0 || k == k1 - 1);
                                 }
                         body.slot_end = slot;
                         bodies_.push_back(body);
@@ -594,7 +598,7 @@ private:
         const std::vector<Eigen::Matrix3d>& frames;
         double r2max;
         struct Acc {};
-        bool active(Index i) const { return kind[i] == kBlock; }
+        bool active(Index i) const { return kind[i] == kBlock && m.surface_[slot[i]]; }
         bool fluid_only(Index) const { return false; }
         void begin(Index i, Acc&) const { m.ncand_[slot[i]] = 0; }
         void pair(Index k, Index l, const Vec3d& dx, double r2, Acc&) const {
@@ -926,6 +930,7 @@ private:
     std::vector<double> neff_;
     std::vector<Eigen::Matrix3d> frames_;
     std::vector<char> outside_;
+    std::vector<char> surface_; ///< per slot: on its block's surface
     DtLimit* limit_ = nullptr;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;
