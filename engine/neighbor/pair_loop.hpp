@@ -61,16 +61,31 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                 for (int n = 0; n < na; ++n) {
                     const Vec3d xs = xi - adj[n].shift;
                     // Skip a cell whose box lies beyond the radius: about a third of the 27.
-                    const Vec3d out = (adj[n].box_lo - xs).cwiseMax(xs - adj[n].box_hi).cwiseMax(0.0);
+                    const Vec3d out =
+                        (adj[n].box_lo - xs).cwiseMax(xs - adj[n].box_hi).cwiseMax(0.0);
                     if (out.squaredNorm() >= r2max)
                         continue;
                     const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
-                    for (std::uint32_t b = adj[n].b; b < e; ++b) {
-                        const Index j = order[b];
-                        const Vec3d dx = xs - pos[j];
-                        const double r2 = dx.squaredNorm();
-                        if (r2 < r2max && j != i)
-                            k.pair(i, j, dx, r2, acc);
+                    const Vec3d& shift = adj[n].shift;
+                    if (shift.isZero(0.0)) {
+                        for (std::uint32_t b = adj[n].b; b < e; ++b) {
+                            const Index j = order[b];
+                            const Vec3d dx = xi - pos[j];
+                            const double r2 = dx.squaredNorm();
+                            if (r2 < r2max && j != i)
+                                k.pair(i, j, dx, r2, acc);
+                        }
+                    } else {
+                        // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the same
+                        // operands give exactly -dx, so pair terms stay antisymmetric to the
+                        // last bit across periodic boundaries too.
+                        for (std::uint32_t b = adj[n].b; b < e; ++b) {
+                            const Index j = order[b];
+                            const Vec3d dx = (xi - pos[j]) - shift;
+                            const double r2 = dx.squaredNorm();
+                            if (r2 < r2max && j != i)
+                                k.pair(i, j, dx, r2, acc);
+                        }
                     }
                 }
                 k.end(i, acc);

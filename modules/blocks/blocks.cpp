@@ -10,7 +10,8 @@
 //   blocks.contacts   (stage 30) Hertz contacts with tangential springs (contact.hpp), the
 //                     contact time-step limit.
 //   blocks.sum        (stage 40) force and torque per block, summed over its particles in slot
-//                     order (fixed, so the sums do not depend on thread count or sorting).
+//                     order (fixed, so the sums do not depend on the thread count; a particle's
+//                     own force sums its neighbours in cell order, which re-sorting changes).
 //   blocks.integrate  (stage 50) Newton-Euler in the predictor/corrector (rigid.hpp), then the
 //                     exact rigid motion of the block particles.
 #include "blocks/contact.hpp"
@@ -55,6 +56,7 @@ struct Body {
     int structure = 0;
     std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
     std::uint32_t slot_begin = 0, slot_end = 0;
+    double face = 1; ///< particles on the block's largest face
     double mass = 0;
     Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
     Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
@@ -90,7 +92,9 @@ struct Spring {
     Vec3d xi;
 };
 
-constexpr int kMaxContacts = 24; ///< per particle: 4 patches on each of 6 faces
+/// Per particle: up to 4 face patches on each of 3 faces at a corner, plus edge and corner
+/// neighbours with small weights; an overflow is an error naming the particle.
+constexpr int kMaxContacts = 32;
 
 class BlocksModule final : public Module {
 public:
@@ -136,11 +140,6 @@ public:
         sph_.alpha_h = sim.param("alpha_h");
         sph_.beta_h = sim.param("beta_h");
         kernel_ = WendlandC2(h_);
-        viscous_ = sim.has_param("hbp.eta2");
-        if (viscous_) {
-            eta2_ = sim.param("hbp.eta2");
-            viscous_walls_ = sim.param("hbp.noslip_walls") != 0;
-        }
         limit_ = &sim.add_dt_limit("contact");
         // Contacts need neighbours up to sqrt(3) dp (a cell's corner); the kernel's 2h covers
         // that for coefh >= 1, a smaller coefh asks for it.
@@ -148,6 +147,13 @@ public:
     }
 
     void declare(Declarations& d) override {
+        // After every module's configure (whatever their order in case.modules): is there an
+        // HBP fluid whose viscous force on blocks needs its reaction?
+        viscous_ = sim_ && sim_->has_param("hbp.eta2");
+        if (viscous_) {
+            eta2_ = sim_->param("hbp.eta2");
+            viscous_walls_ = sim_->param("hbp.noslip_walls") != 0;
+        }
         velocity_ = sph_fields::velocity(d);
         rho_ = sph_fields::rho(d);
         pressure_ = sph_fields::pressure(d);
@@ -255,6 +261,8 @@ public:
                         const auto [i0, i1] = range(0, bi);
                         const auto [j0, j1] = range(1, bj);
                         const auto [k0, k1] = range(2, bk);
+                        body.face = double(std::max(
+                            {(i1 - i0) * (j1 - j0), (j1 - j0) * (k1 - k0), (i1 - i0) * (k1 - k0)}));
                         for (long k = k0; k < k1; ++k)
                             for (long j = j0; j < j1; ++j)
                                 for (long i = i0; i < i1; ++i) {
@@ -311,7 +319,6 @@ public:
         const auto pos = st.positions();
         auto off = st.get<Vec3d>(offset_);
         auto arm = st.get<Vec3d>(arm_);
-        const double m_particle_fluid = sim.param("mass");
         for (auto& b : bodies_) {
             const auto& S = structures_[b.structure];
             std::vector<Vec3d> x;
@@ -348,16 +355,16 @@ public:
         slot_limit_.assign(nslots_, DtLimit{});
         neff_.assign(bodies_.size() * (bodies_.size() + 1), 0.0);
         cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
-        (void)m_particle_fluid;
         for (std::size_t s = 0; s < structures_.size(); ++s) {
             const auto& S = structures_[s];
             const auto& w = wall_laws_[s];
-            log::info("blocks: structure '{}': {} blocks, density {} kg/m3, E {:.3g} Pa, nu {}, "
-                      "k_n {:.4g} N/m^1.5, restitution {} (damping c {:.4f}; PHYSICS.md's linear "
-                      "rule would give {:.4f}), friction {} / floor {}",
-                      S.name, S.split[0] * S.split[1] * S.split[2], S.density, S.E, S.nu, w.kn,
-                      S.floor_restitution, w.c, linear_damping_for(S.floor_restitution), S.friction,
-                      S.floor_friction);
+            log::info(
+                "blocks: structure '{}': {} blocks, density {} kg/m3, E {:.3g} Pa, nu {}, "
+                "k_n {:.4g} N/m^1.5 against walls, restitution {} / floor {} (floor damping c "
+                "{:.4f}; PHYSICS.md's linear rule would give {:.4f}), friction {} / floor {}",
+                S.name, S.split[0] * S.split[1] * S.split[2], S.density, S.E, S.nu, w.kn,
+                S.restitution, S.floor_restitution, w.c, linear_damping_for(S.floor_restitution),
+                S.friction, S.floor_friction);
         }
     }
 
@@ -369,14 +376,10 @@ public:
         const double g = gravity_.norm();
         for (const auto& b : bodies_) {
             const auto& S = structures_[b.structure];
-            std::array<double, 3> n;
-            for (int a = 0; a < 3; ++a)
-                n[a] = std::max(1.0, std::floor((S.hi[a] - S.lo[a]) / dp_ / S.split[a]));
-            const double face = std::max({n[0] * n[1], n[1] * n[2], n[0] * n[2]});
             const double v =
                 std::max(S.velocity.norm() + S.angular_velocity.norm() * (S.hi - S.lo).norm(),
                          std::sqrt(2 * g * dp_) + 1e-3);
-            const double tc = hertz_contact_time(b.mass / face, wall_laws_[b.structure].kn, v);
+            const double tc = hertz_contact_time(b.mass / b.face, wall_laws_[b.structure].kn, v);
             dt = std::min(dt, tc / 40);
         }
         return dt;
@@ -444,7 +447,7 @@ public:
             row(-1.0 - double(s), per[s], Vec3d::Zero());
         row(-1000, total, Vec3d::Zero());
         if (wall_force_)
-            row(-2000, -walls_fluid_, wall_impulse_);
+            row(-2000, wall_total(), wall_impulse_);
     }
 
     void report(const Simulation&, toml::table& m) override {
@@ -546,7 +549,8 @@ private:
         std::span<const Vec3f> vel;
         std::span<const float> rho, pres, eta;
         std::span<Vec3f> force;
-        float support2;
+        double support2; ///< sph.forces' cut-off test (double)
+        float support2f; ///< hbp.forces' cut-off test (float)
         using Acc = Vec3f;
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
@@ -555,12 +559,13 @@ private:
         void begin(Index, Acc& a) const { a.setZero(); }
         void pair(Index k, Index j, const Vec3d& dx, double r2, Acc& a) const {
             const float r2f = static_cast<float>(r2);
-            if (r2f >= support2)
+            // The same cut-off tests as the fluid side's nodes, so no pair counts on one side.
+            if (r2 >= support2)
                 return;
             // Exactly minus sph_pair's pressure + AV term on j from k.
             a += sph_solid_term(m.sph_, m.kernel_, dx, r2, vel[k], vel[j], rho[k], rho[j], pres[k],
                                 pres[j]);
-            if (!eta.empty() && (kind[k] == kBlock || m.viscous_walls_)) {
+            if (!eta.empty() && (kind[k] == kBlock || m.viscous_walls_) && r2f < support2f) {
                 // Exactly minus hbp.forces' no-slip wall term on j (Morris form with j's
                 // viscosity on both sides and the ghost velocity of k).
                 const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
@@ -583,6 +588,7 @@ private:
                       c.read<float>(pressure_),
                       viscous_ ? c.read<float>(viscosity_) : std::span<const float>{},
                       c.write<Vec3f>(fluid_force_),
+                      kernel_.support() * kernel_.support(),
                       static_cast<float>(kernel_.support() * kernel_.support())};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
     }
@@ -622,9 +628,8 @@ private:
                 const Body& b = m.bodies_[B];
                 cd.v = vk - (b.V + b.omega.cross(arm[l]));
             }
-            // Touching, or about to (within dp/10, closing): the latter only limit dt.
-            if (!(cd.g.w > 0 &&
-                  (cd.g.delta > 0 || (cd.g.delta > -0.1 * m.dp_ && cd.v.dot(cd.g.n) < 0))))
+            // Touching, or about to (within kApproach dp, closing): the latter only limit dt.
+            if (!(cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0)))
                 return;
             const std::uint32_t s = slot[k];
             if (m.ncand_[s] >= kMaxContacts)
@@ -657,6 +662,7 @@ private:
             frames[b] = bodies_[b].turn().toRotationMatrix();
         const auto slot = c.read<std::int32_t>(slot_);
         const auto bid = c.read<std::int32_t>(block_id_);
+        const auto own_id = std::as_const(st).get<std::uint64_t>(id_);
         ContactKernel k{*this, c.read<std::uint8_t>(kind_),
                         // id is never written during a step (engine-owned, set at creation).
                         std::as_const(st).get<std::uint64_t>(id_), bid, slot, c.read<Vec3d>(arm_),
@@ -705,15 +711,19 @@ private:
                     }
                     const double vn = cd.v.dot(cd.g.n);
                     if (!cd.g.touching()) {
-                        // Closing in: limit dt by the impact it is about to make (one
-                        // contact's share of the face is not known yet: use the body mass
-                        // over the face weight seen so far, at least one).
-                        const double n = std::max(1.0, neff_[neff_index(A, cd.body)]);
-                        const double tc = hertz_contact_time(mstar / n, law.kn, vn);
-                        take(lim, tc / 40 * inv_cfl, cd.partner_id);
+                        // Closing in: limit dt by the impact it is about to make, as if a
+                        // whole face met at once (the smallest share of the mass a contact
+                        // can get), so the step resolves the impact from its start.
+                        const double faces =
+                            std::max(a.face, cd.body >= 0 ? bodies_[cd.body].face : 0.0);
+                        const double tc = hertz_contact_time(mstar / faces, law.kn, vn);
+                        take(lim, tc / 40 * inv_cfl, own_id[i]);
                         continue;
                     }
-                    mstar /= neff_[neff_index(A, cd.body)];
+                    // The touching weight of the pair of bodies, as counted from the lower id's
+                    // side; at least this contact's own (a pair across a periodic boundary
+                    // could be seen touching from one side only).
+                    mstar /= std::max(neff_[neff_index(A, cd.body)], cd.g.w);
                     Vec3d xi = Vec3d::Zero();
                     for (int o = 0; o < nold; ++o)
                         if (old[o].partner_id == cd.partner_id) {
@@ -729,7 +739,7 @@ private:
                         keep[nkeep++] = {cd.partner_id, cf.xi};
                     const double v =
                         std::max(std::abs(vn), hertz_overlap_speed(mstar, law.kn, cd.g.delta));
-                    take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, cd.partner_id);
+                    take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, own_id[i]);
                 }
                 if (corr)
                     nsprings_[s] = nkeep; // the springs of the step are committed here only
@@ -740,9 +750,16 @@ private:
         });
         DtLimit lim;
         for (std::uint32_t s = 0; s < nslots_; ++s)
-            if (slot_limit_[s].dt < lim.dt)
-                lim = slot_limit_[s];
+            take(lim, slot_limit_[s].dt, slot_limit_[s].id);
         *limit_ = lim;
+    }
+
+    /// Force of the walls on fluid and blocks in the latest half-step (with wall_force).
+    Vec3d wall_total() const {
+        Vec3d f = -walls_fluid_;
+        for (const auto& b : bodies_)
+            f += b.F_wall;
+        return f;
     }
 
     static void take(DtLimit& lim, double dt, std::uint64_t id) {
@@ -827,10 +844,7 @@ private:
             if (wall_force_) {
                 // Impulse of the walls on fluid and blocks: the corrector's rates advance the
                 // step (symplectic), so dt times this half-step's forces.
-                Vec3d fw = -walls_fluid_;
-                for (const auto& b : bodies_)
-                    fw += b.F_wall;
-                wall_impulse_ += dt * fw;
+                wall_impulse_ += dt * wall_total();
             }
         }
         auto pos = c.write<Vec3d>(pos_);

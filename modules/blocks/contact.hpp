@@ -105,19 +105,56 @@ struct ContactLaw {
 };
 
 /// Where two particles touch: the normal from l to k, the overlap and the shared-face weight.
+/// Pairs up to kApproach dp apart along the normal (delta > -kApproach dp) are reported with
+/// their (negative) overlap, so that the time step can be limited before an impact.
 struct ContactGeometry {
     Vec3d n = Vec3d::Zero();
-    double delta = 0;
+    double delta = -1;
     double w = 0;
     bool touching() const { return delta > 0 && w > 0; }
+    bool near() const { return w > 0; }
 };
+constexpr double kApproach = 0.1;
 
-/// Against a wall particle with surface normal nw (unit): dx = x_k - x_l.
+/// Shared-face weight of two cells of side dp offset by t1, t2 along the face.
+inline double face_weight(double t1, double t2, double dp) {
+    return std::max(0.0, 1 - std::abs(t1) / dp) * std::max(0.0, 1 - std::abs(t2) / dp);
+}
+
+/// Against a wall particle: dx = x_k - x_l, nw the wall's normal field. A unit nw is the
+/// surface normal of a face. On edges and corners of axis-aligned walls nw is the sum of the
+/// faces' unit normals (length sqrt 2 or sqrt 3): the particle's cell then meets the face whose
+/// outward direction separates the two most (the cube rule of block_contact).
 inline ContactGeometry wall_contact(const Vec3d& dx, const Vec3d& nw, double dp) {
     ContactGeometry g;
+    const double len2 = nw.squaredNorm();
+    if (len2 > 1.5) {
+        int a = -1;
+        double best = -1e300;
+        for (int k = 0; k < 3; ++k)
+            if (nw[k] != 0) {
+                const double d = dx[k] * (nw[k] > 0 ? 1.0 : -1.0);
+                if (d > best) {
+                    best = d;
+                    a = k;
+                }
+            }
+        if (best <= 0)
+            return g; // behind the wall
+        g.delta = dp - best;
+        if (!(g.delta > -kApproach * dp))
+            return g;
+        g.w = face_weight(dx[(a + 1) % 3], dx[(a + 2) % 3], dp);
+        g.n = Vec3d::Unit(a) * (nw[a] > 0 ? 1.0 : -1.0);
+        return g;
+    }
+    if (len2 == 0)
+        return g;
     const double d = dx.dot(nw);
+    if (d <= 0)
+        return g; // behind the wall
     g.delta = dp - d;
-    if (!(g.delta > 0) || d <= 0)
+    if (!(g.delta > -kApproach * dp))
         return g;
     // Tangent basis: the coordinate axis least aligned with the normal, crossed with it (for an
     // axis-aligned wall the other two coordinate axes).
@@ -127,15 +164,16 @@ inline ContactGeometry wall_contact(const Vec3d& dx, const Vec3d& nw, double dp)
             a = k;
     const Vec3d e1 = Vec3d::Unit(a).cross(nw).normalized();
     const Vec3d e2 = nw.cross(e1);
-    const double t1 = std::abs(dx.dot(e1)) / dp, t2 = std::abs(dx.dot(e2)) / dp;
-    g.w = std::max(0.0, 1 - t1) * std::max(0.0, 1 - t2);
+    g.w = face_weight(dx.dot(e1), dx.dot(e2), dp);
     g.n = nw;
     return g;
 }
 
 /// Between particles of two blocks, in the lattice frame `frame` (world <- lattice) of the block
-/// with the lower id: dx = x_k - x_l. Seen from l (dx -> -dx) it gives -n and the same overlap
-/// and weight, to the last bit.
+/// with the lower id: dx = x_k - x_l. The cells are cubes of side dp in that frame: the normal
+/// is the axis of the largest offset, the overlap dp minus that offset, the weight the shared
+/// face. The lower-id block's faces thus act as flat planes for the other block's particles.
+/// Seen from l (dx -> -dx) it gives -n and the same overlap and weight, to the last bit.
 inline ContactGeometry block_contact(const Vec3d& dx, const Eigen::Matrix3d& frame, double dp) {
     ContactGeometry g;
     const Vec3d d = frame.transpose() * dx;
@@ -145,10 +183,10 @@ inline ContactGeometry block_contact(const Vec3d& dx, const Eigen::Matrix3d& fra
         if (ad[k] > ad[a])
             a = k;
     g.delta = dp - ad[a];
-    if (!(g.delta > 0))
+    if (!(g.delta > -kApproach * dp))
         return g;
     const int b = (a + 1) % 3, c = (a + 2) % 3;
-    g.w = std::max(0.0, 1 - ad[b] / dp) * std::max(0.0, 1 - ad[c] / dp);
+    g.w = face_weight(ad[b], ad[c], dp);
     g.n = frame.col(a) * (d[a] > 0 ? 1.0 : -1.0);
     return g;
 }

@@ -10,7 +10,7 @@
 //   predictor: L_half = L_n + dt/2 T_n; q_half = free(q_n, L_n, dt/2) (particle velocities at
 //              the half-step from L_half);
 //   corrector: L' = L_n + dt/2 T_half; q_{n+1} = free(q_n, L', dt); L_{n+1} = L' + dt/2 T_half.
-// (The blocks module that uses this is still to come: issue 4.)
+// modules/blocks/blocks.cpp (blocks.integrate) runs exactly this.
 // Header-only so that unit tests run exactly what the integration node runs.
 #pragma once
 #include "core/types.hpp"

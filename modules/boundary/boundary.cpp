@@ -66,7 +66,8 @@ public:
         rho_ = sph_fields::rho(d);
         kind_ = d.store().kind_field();
         // The wall's surface normal at each boundary particle (towards the fluid side), for
-        // contacts against the wall's surface (blocks). Set at creation from the shape.
+        // contacts against the wall's surface (blocks). Set at creation from the shape: a unit
+        // normal on a face, the sum of the faces' unit normals on an edge or corner.
         normal_ =
             d.field("wall_normal",
                     {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
@@ -191,17 +192,27 @@ private:
                         outside |= idx[a] < 0 || idx[a] >= n[a];
                     if (!outside)
                         continue;
-                    // Towards the inside across every face the point lies beyond.
+                    // Towards the inside across every face the point lies beyond, and out of
+                    // the open end of a wall (the top of a side wall of an open tank): a block
+                    // can land there.
                     Vec3d nrm = Vec3d::Zero();
-                    for (int a = 0; a < 3; ++a)
+                    for (int a = 0; a < 3; ++a) {
                         nrm[a] = idx[a] < 0 ? 1.0 : idx[a] >= n[a] ? -1.0 : 0.0;
+                        if (idx[a] == n[a] - 1 && !s.faces[2 * a + 1])
+                            nrm[a] += 1.0;
+                        if (idx[a] == 0 && !s.faces[2 * a])
+                            nrm[a] -= 1.0;
+                    }
                     add(sim, point(s, n, i, j, k), nrm);
                 }
     }
 
+    /// nrm: the sum of the unit normals of the faces the particle belongs to (components -1, 0,
+    /// 1): a unit vector on a face, length sqrt 2 or sqrt 3 on an edge or corner (the contact
+    /// law reads it that way, modules/blocks/contact.hpp).
     void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm) {
         const Index p = sim.store().add(Kind::boundary, x);
-        sim.store().get<Vec3f>(normal_)[p] = nrm.normalized().cast<float>();
+        sim.store().get<Vec3f>(normal_)[p] = nrm.cast<float>();
     }
 
     /// Lattice points inside the box; with layers > 0 only those within `layers` of its surface.

@@ -17,7 +17,7 @@ MATERIAL = 'density = 2400.0\nE = 1e8\nnu = 0.3\n'
 
 
 def dem_case(name, structures, gravity=(0.0, 0.0, -G), end=0.4, sample=0.002, steps=None,
-             check=True):
+             check=True, extra="", material=MATERIAL):
     d = out_dir("blocks_dem_" + name)
     os.makedirs(d, exist_ok=True)
     text = f'''[case]
@@ -40,8 +40,9 @@ min = [0.0, 0.0, 0.0]
 max = [1.0, 0.4, 0.4]
 walls = ["z-"]
 '''
+    text += extra
     for s in structures:
-        text += "[[structure]]\n" + MATERIAL + s + "\n"
+        text += "[[structure]]\n" + material + s + "\n"
     path = os.path.join(d, "case.toml")
     with open(path, "w") as f:
         f.write(text)
@@ -97,6 +98,25 @@ for theta_deg, mu in ((30.0, 0.3), (20.0, 0.25), (30.0, 0.7)):
                 f"slope {theta_deg} deg, mu {mu} > tan: block holds (moves {moved / DP:.2e} dp "
                 "after 0.1 s, < 1e-3 dp)")
 
+# --- A block resting on a box obstacle, overhanging its edge: the edge is flat too ----------
+d = dem_case("on_box", ['min = [0.33, 0.1, 0.1]\nmax = [0.43, 0.2, 0.2]'],
+             extra='[[boundary.box]]\nmin = [0.3, 0.1, 0.0]\nmax = [0.4, 0.2, 0.1]\n', end=0.3)
+b = block(d, 0)
+# Its weight sits off the support's centre, so the soft contact (E = 1e8) lets it settle with a
+# tilt of about 0.05 deg, rocking down over ~0.2 s; an edge that pushed as a false overlap would
+# throw it off (it did, before edge particles met faces).
+speed = np.linalg.norm(np.stack([b["vx_m_s"], b["vy_m_s"], b["vz_m_s"]], axis=1), axis=1)
+moved = np.linalg.norm(np.stack([b["x_m"] - b["x_m"][0], b["z_m"] - b["z_m"][0]], axis=1), axis=1)
+rot = np.max(b["rotation_deg"])
+early, late = b["time_s"] < 0.1, b["time_s"] >= 0.2
+# (Settling into the tilt within ~10 ms moves the centre at ~1e-2 m/s; the false overlap threw
+# it at 1.2 m/s.)
+c.check(np.max(moved) < 0.01 * DP and rot < 0.1 and np.max(speed) < 0.05 and
+        np.max(speed[late]) < 0.5 * np.max(speed[early]),
+        f"block overhanging a box's edge rests: moves at most {np.max(moved) / DP:.1e} dp, turns "
+        f"at most {rot:.3f} deg, speed at most {np.max(speed):.1e} m/s, decaying to "
+        f"{np.max(speed[late]):.1e} m/s after 0.2 s")
+
 # --- Restitution: dropped from 0.05 m, the block rebounds with e --------------------------
 for e in (0.5, 0.8):
     d = dem_case(f"drop_{e}", [f'min = [0.1, 0.1, 0.05]\nmax = [0.2, 0.2, 0.15]\nrestitution = {e}'],
@@ -108,6 +128,21 @@ for e in (0.5, 0.8):
     c.check(abs(v_out / v_in / e - 1) < 0.10,
             f"drop: impact {v_in:.3f} m/s, rebound {v_out:.3f} m/s, e = {v_out / v_in:.3f} vs "
             f"{e} (within 10 %)")
+
+# With water elsewhere in the tank the fluid sets dt (about 3e-4 s, longer than a contact):
+# the contact limit must act before the impact, not only once the particles overlap. Concrete
+# stiffness (E = 8e9 Pa) as in the pier case.
+d = dem_case("drop_fluid", ['min = [0.1, 0.1, 0.05]\nmax = [0.2, 0.2, 0.15]\nrestitution = 0.5'],
+             end=0.16, sample=0.0002, material='density = 2400.0\nE = 8e9\nnu = 0.35\n',
+             extra='[fluid]\nrho0 = 1000.0\n[[fluid.box]]\nmin = [0.7, 0.0, 0.0]\n'
+                   'max = [1.0, 0.4, 0.04]\n')
+b = block(d, 0)
+i = int(np.argmin(b["vz_m_s"]))
+v_in, v_out = -b["vz_m_s"][i], np.max(b["vz_m_s"][i:])
+lim = run_json(d)["metrics"]["time_step"]["limited_by"]
+c.check(abs(v_out / v_in / 0.5 - 1) < 0.10 and lim["contact"] > 0,
+        f"drop with fluid setting dt (E 8e9): e = {v_out / v_in:.3f} vs 0.5 (within 10 %); "
+        f"half-steps limited by contact {lim['contact']}, by the fluid {lim['viscous_acoustic']}")
 
 # --- Two stacked blocks: they stay stacked; a push above mu N slides the top one -----------
 W = 2400 * 0.1 ** 3 * G  # weight of one block

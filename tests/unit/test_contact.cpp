@@ -72,6 +72,36 @@ TEST_CASE("wall weights make a flat floor: they sum to one wherever the particle
     CHECK(!wall_contact(Vec3d(0, 0, -0.5 * dp), Vec3d::UnitZ(), dp).touching());
 }
 
+TEST_CASE(
+    "edge wall particles: the face that separates most; the top face stays flat to its edge") {
+    const double dp = 0.01;
+    const Vec3d edge(1, 0, 1); // a box's edge between its x+ and z+ faces (sum of the normals)
+    // Above the edge particle: contact through the top face, no false overlap.
+    auto g = wall_contact(Vec3d(0, 0, dp), edge, dp);
+    CHECK(g.n == Vec3d::UnitZ());
+    CHECK(g.delta == doctest::Approx(0.0).scale(dp));
+    CHECK(!g.touching());
+    // Beside it: through the side face.
+    g = wall_contact(Vec3d(0.999 * dp, 0, 0), edge, dp);
+    CHECK(g.n == Vec3d::UnitX());
+    CHECK(g.delta == doctest::Approx(0.001 * dp));
+    // Behind both faces: nothing.
+    CHECK(!wall_contact(Vec3d(-0.5 * dp, 0, -0.5 * dp), edge, dp).near());
+    // A particle above the top face near the edge (the edge at x = 0, the face's particles at
+    // x = -dp, -2dp, ...): the weights of the face and edge particles still sum to one.
+    for (double sx : {-0.9, -0.5, -0.1, 0.0}) {
+        const Vec3d x(sx * dp, 0, 0.999 * dp);
+        double w = wall_contact(x, edge, dp).w;
+        for (int i = 1; i <= 3; ++i)
+            w += wall_contact(x - Vec3d(-i * dp, 0, 0), Vec3d::UnitZ(), dp).w;
+        CHECK(w == doctest::Approx(1.0).epsilon(1e-12));
+    }
+    // Approaching (gap below kApproach dp): reported, not touching.
+    g = wall_contact(Vec3d(0, 0, 1.05 * dp), Vec3d::UnitZ(), dp);
+    CHECK(g.near());
+    CHECK(!g.touching());
+}
+
 TEST_CASE("a block-block contact is the same seen from either particle, to the last bit") {
     const double dp = 0.0125;
     std::mt19937 rng(5);
