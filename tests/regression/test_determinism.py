@@ -18,12 +18,15 @@ debris = ["run", case("debris_collapse"), "--steps", "150", "--quiet", "--set", 
           "--set", "case.output_interval=0.005", "--set", "boundary.basal=coulomb",
           "--set", "boundary.mu_base=0.4"]
 stress = ["--set", "fluid.rheology.form=stress"]
-# Blocks: the closed tank with gravity to its end (0.3 s, ~650 steps): the block sinks through
-# the water and strikes the floor (contacts) at 0.27 s. With an HBP fluid for 100 steps: the
-# viscous reaction on the block.
-blocks = ["run", case("floating_block", "closed_tank.toml"), "--quiet",
-          "--set", "sph.gravity=[0.0,0.0,-9.81]"]
-blocks_hbp = blocks + ["--steps", "100", "--set",
+# Blocks: the closed tank with gravity and the block started 1 cm above the floor, 300 steps:
+# it sinks through the water and strikes the floor (contacts) at about 0.05 s. With an HBP fluid
+# for 100 steps: the viscous reaction on the block.
+blocks_base = ["run", case("floating_block", "closed_tank.toml"), "--quiet",
+               "--set", "sph.gravity=[0.0,0.0,-9.81]", "--set", "case.output_interval=0.005",
+               "--set", "structure[0].min=[0.2,0.0,0.01]",
+               "--set", "structure[0].max=[0.3,0.08,0.11]"]
+blocks = blocks_base + ["--steps", "300"]
+blocks_hbp = blocks_base + ["--steps", "100", "--set",
                        'case.modules=["sph","boundary","hbp","symplectic","blocks","cfl"]',
                        "--set", "fluid.rheology.model=hbp", "--set", "fluid.rheology.K=0.01",
                        "--set", "fluid.rheology.tau_y=5.0", "--set", "fluid.rheology.m=10.0"]
