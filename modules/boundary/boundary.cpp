@@ -34,6 +34,7 @@ public:
             b.fail("layers", "must be >= 1");
         dp_ = sim.param("dp");
         rho0_ = sim.param("rho0");
+        periodic_ = sim.domain().periodic;
         static const std::vector<std::string> kFaces = {"x-", "x+", "y-", "y+", "z-", "z+"};
         for (auto& t : b.tables("tank")) {
             Shape s{Shape::tank,
@@ -194,10 +195,12 @@ private:
                         continue;
                     // Towards the inside across every face the point lies beyond, and out of
                     // the open end of a wall (the top of a side wall of an open tank): a block
-                    // can land there.
+                    // can land there. A periodic axis has no ends.
                     Vec3d nrm = Vec3d::Zero();
                     for (int a = 0; a < 3; ++a) {
                         nrm[a] = idx[a] < 0 ? 1.0 : idx[a] >= n[a] ? -1.0 : 0.0;
+                        if (periodic_[a])
+                            continue;
                         if (idx[a] == n[a] - 1 && !s.faces[2 * a + 1])
                             nrm[a] += 1.0;
                         if (idx[a] == 0 && !s.faces[2 * a])
@@ -243,6 +246,7 @@ private:
 
     std::vector<Shape> shapes_;
     double dp_ = 0, rho0_ = 1000;
+    std::array<bool, 3> periodic_{false, false, false};
     FieldId rho_ = 0, kind_ = 0, normal_ = 0;
 };
 
