@@ -90,7 +90,6 @@ struct ContactLaw {
     double kn = 0; ///< (4/3) E* sqrt(R*)
     double c = 0;  ///< damping coefficient: gamma_n = c sqrt(m* k_n)
     double mu = 0; ///< Coulomb friction
-    double e = 1;  ///< restitution (for reports)
 
     static ContactLaw make(double E1, double nu1, double E2, double nu2, double dp, double e,
                            double mu) {
@@ -99,7 +98,6 @@ struct ContactLaw {
         l.kn = 4.0 / 3.0 * Estar * std::sqrt(dp / 4);
         l.c = hertz_damping_for(e);
         l.mu = mu;
-        l.e = e;
         return l;
     }
 };
