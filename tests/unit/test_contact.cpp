@@ -4,6 +4,7 @@
 #include "blocks/contact.hpp"
 #include "hbp/rheology.hpp"
 #include "sph/sph.hpp"
+#include "sph_params.hpp"
 
 #include <doctest/doctest.h>
 
@@ -155,13 +156,7 @@ TEST_CASE("the tangential force is capped at mu F_n and the spring holds it when
 }
 
 TEST_CASE("fluid-solid pair terms are exactly opposite (pressure, viscosity, HBP)") {
-    SphParams p;
-    p.dp = 0.01;
-    p.h = std::sqrt(3.0) * p.dp;
-    p.c0 = 20;
-    p.B = p.c0 * p.c0 * p.rho0 / p.gamma;
-    p.mass = p.rho0 * 1e-6;
-    p.beta_h = 0.1;
+    const SphParams p = test::water_params();
     const WendlandC2 w(p.h);
     std::mt19937 rng(11);
     std::uniform_real_distribution<float> u(-1, 1);

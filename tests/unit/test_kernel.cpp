@@ -1,5 +1,6 @@
 // Kernel normalisation and symmetry, and the two-particle SPH momentum exchange.
 #include "sph/sph.hpp"
+#include "sph_params.hpp"
 
 #include <doctest/doctest.h>
 
@@ -38,13 +39,7 @@ TEST_CASE("kernel gradient is antisymmetric and matches the derivative of W") {
 }
 
 TEST_CASE("two-particle momentum exchange is equal and opposite") {
-    SphParams p;
-    p.dp = 0.01;
-    p.h = std::sqrt(3.0) * p.dp;
-    p.c0 = 20;
-    p.B = p.c0 * p.c0 * p.rho0 / p.gamma;
-    p.mass = p.rho0 * 1e-6;
-    p.beta_h = 0.1;
+    const SphParams p = test::water_params();
     WendlandC2 w(p.h);
     const Vec3d dx(0.007, -0.003, 0.004);                      // r_i - r_j
     const Vec3f vi(-0.3f, 0.1f, -0.2f), vj(0.2f, -0.4f, 0.1f); // approaching: AV active
