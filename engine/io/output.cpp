@@ -159,12 +159,11 @@ private:
 };
 } // namespace
 
-void SnapshotWriter::write(const Snapshot& s) {
-    char name[64];
-    std::snprintf(name, sizeof name, "particles_%05d.h5", s.index);
-    const auto path = dir_ / name;
+void write_h5_arrays(const std::filesystem::path& path, double time,
+                     const std::vector<SnapshotArray>& arrays) {
+    static std::mutex hdf5;
+    std::lock_guard lock(hdf5);
     const auto tmp = path.string() + ".tmp";
-    Written w{s.time, name, 0, {}};
     try {
         H5Id file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
                   tmp + ": cannot create HDF5 file");
@@ -175,20 +174,19 @@ void SnapshotWriter::write(const Snapshot& s) {
             H5Id sp(H5Screate(H5S_SCALAR), H5Sclose, "H5Screate failed");
             H5Id at(H5Acreate2(file, "time", H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT),
                     H5Aclose, tmp + ": cannot create attribute time");
-            if (H5Awrite(at, H5T_NATIVE_DOUBLE, &s.time) < 0)
+            if (H5Awrite(at, H5T_NATIVE_DOUBLE, &time) < 0)
                 throw Error(tmp + ": cannot write attribute time");
         }
-        for (const auto& a : s.arrays) {
+        for (const auto& a : arrays) {
             hsize_t dims[2] = {a.rows, a.comps};
             H5Id sp(H5Screate_simple(a.comps == 1 ? 1 : 2, dims, nullptr), H5Sclose,
                     "H5Screate_simple failed");
             H5Id ds(H5Dcreate2(file, a.name.c_str(), h5_type(a.type), sp, H5P_DEFAULT, dcpl,
                                H5P_DEFAULT),
                     H5Dclose, tmp + ": cannot create dataset " + a.name);
-            if (H5Dwrite(ds, h5_type(a.type), H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) < 0)
+            if (a.rows > 0 &&
+                H5Dwrite(ds, h5_type(a.type), H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) < 0)
                 throw Error(tmp + ": cannot write dataset " + a.name);
-            w.rows = a.rows;
-            w.arrays.emplace_back(a.name, a.type, a.comps);
         }
     } catch (...) {
         std::error_code ec;
@@ -196,6 +194,17 @@ void SnapshotWriter::write(const Snapshot& s) {
         throw;
     }
     std::filesystem::rename(tmp, path);
+}
+
+void SnapshotWriter::write(const Snapshot& s) {
+    char name[64];
+    std::snprintf(name, sizeof name, "particles_%05d.h5", s.index);
+    write_h5_arrays(dir_ / name, s.time, s.arrays);
+    Written w{s.time, name, 0, {}};
+    for (const auto& a : s.arrays) {
+        w.rows = a.rows;
+        w.arrays.emplace_back(a.name, a.type, a.comps);
+    }
     written_.push_back(std::move(w));
     write_xdmf();
 }

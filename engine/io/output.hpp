@@ -53,6 +53,13 @@ struct Snapshot {
     std::vector<SnapshotArray> arrays;
 };
 
+/// Writes an HDF5 file of arrays (N or N x comps datasets at the root) and a root attribute
+/// `time`, atomically (PATH.tmp renamed over PATH). HDF5 is not thread-safe: every HDF5 call
+/// in sabo goes through here under one lock, so modules may write their own files (e.g.
+/// bonds.h5) from the main thread while the snapshot writer works.
+void write_h5_arrays(const std::filesystem::path& path, double time,
+                     const std::vector<SnapshotArray>& arrays);
+
 /// Writes particles_NNNNN.h5 files and keeps particles.xdmf (a temporal collection) current.
 /// submit() hands a snapshot to the writer thread and returns; at most two wait in the queue.
 class SnapshotWriter {

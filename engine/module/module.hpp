@@ -56,6 +56,9 @@ public:
     virtual ~Module() = default;
     virtual std::string name() const = 0;
     virtual std::string description() const { return {}; }
+    /// Modules this one needs in the case (e.g. bonds needs blocks). The engine orders the case's
+    /// modules so that these come first (every hook runs in that order) and names a missing one.
+    virtual std::vector<std::string> dependencies() const { return {}; }
 
     /// Reads the module's case keys (sections it owns) and publishes parameters others need.
     virtual void configure(Simulation&, Section /*root*/) {}
@@ -80,6 +83,6 @@ public:
 };
 
 /// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout.
-constexpr int kPluginAbi = 2;
+constexpr int kPluginAbi = 3;
 
 } // namespace sabo

@@ -7,6 +7,7 @@
 #include <tbb/task_arena.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -83,6 +84,39 @@ void Simulation::read_engine_keys(Section root) {
             c.fail("modules", e.what());
         }
     }
+    order_modules(c);
+}
+
+void Simulation::order_modules(Section c) {
+    // Dependencies first, otherwise the case's order: repeatedly take the first module whose
+    // dependencies are all placed.
+    std::set<std::string> present;
+    for (const auto& m : modules_) {
+        if (!present.insert(m->name()).second)
+            c.fail("modules", "lists '" + m->name() + "' twice");
+    }
+    for (const auto& m : modules_)
+        for (const auto& d : m->dependencies())
+            if (!present.count(d))
+                c.fail("modules", "module '" + m->name() + "' needs module '" + d +
+                                      "': add it to case.modules");
+    std::vector<std::unique_ptr<Module>> ordered;
+    std::set<std::string> placed;
+    while (!modules_.empty()) {
+        auto it = std::find_if(modules_.begin(), modules_.end(), [&](const auto& m) {
+            for (const auto& d : m->dependencies())
+                if (!placed.count(d))
+                    return false;
+            return true;
+        });
+        if (it == modules_.end())
+            c.fail("modules",
+                   "module dependencies form a cycle (through '" + modules_.front()->name() + "')");
+        placed.insert((*it)->name());
+        ordered.push_back(std::move(*it));
+        modules_.erase(it);
+    }
+    modules_ = std::move(ordered);
 }
 
 void Simulation::setup() {

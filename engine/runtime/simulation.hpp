@@ -10,7 +10,10 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
 #include <optional>
+#include <set>
+#include <typeindex>
 
 namespace sabo {
 
@@ -72,6 +75,17 @@ public:
     /// Removes the particles for which drop(i) is true, keeping the others in order. For set-up
     /// only (resolve_overlaps); returns how many were removed.
     std::size_t remove_particles(const std::function<bool(Index)>& drop);
+    /// A named object that modules share (e.g. the blocks module's body table, which the bonds
+    /// module reads and adds forces to). Made default-constructed on first use by either side, so
+    /// the order of configure() calls does not matter; every use must name the same type.
+    template <class T> T& shared(const std::string& name) {
+        auto it = shared_.find(name);
+        if (it == shared_.end())
+            it = shared_.emplace(name, SharedObject{typeid(T), std::make_shared<T>()}).first;
+        else if (it->second.type != std::type_index(typeid(T)))
+            throw Error("shared object '" + name + "' is used as two different types");
+        return *static_cast<T*>(it->second.object.get());
+    }
     /// Registers a named time-step limit (call in configure()); the address stays valid.
     DtLimit& add_dt_limit(const std::string& term);
     const std::map<std::string, DtLimit>& dt_limits() const { return dt_limits_; }
@@ -95,6 +109,7 @@ public:
 
 private:
     void read_engine_keys(Section root);
+    void order_modules(Section case_section);
     void build_graphs();
     void one_step();
     void resort();
@@ -121,6 +136,11 @@ private:
     std::map<std::string, double> params_;
     std::map<std::string, double> globals_;
     std::map<std::string, DtLimit> dt_limits_;
+    struct SharedObject {
+        std::type_index type;
+        std::shared_ptr<void> object;
+    };
+    std::map<std::string, SharedObject> shared_;
 
     std::string case_name_;
     std::filesystem::path out_dir_;

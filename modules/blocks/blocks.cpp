@@ -14,8 +14,7 @@
 //                     own force sums its neighbours in cell order, which re-sorting changes).
 //   blocks.integrate  (stage 50) Newton-Euler in the predictor/corrector (rigid.hpp), then the
 //                     exact rigid motion of the block particles.
-#include "blocks/contact.hpp"
-#include "blocks/rigid.hpp"
+#include "blocks/block_system.hpp"
 #include "hbp/rheology.hpp"
 #include "sph/fields.hpp"
 #include "sph/sph.hpp"
@@ -30,6 +29,7 @@
 
 #include <map>
 #include <numbers>
+#include <optional>
 
 namespace sabo {
 namespace {
@@ -38,43 +38,26 @@ constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
 constexpr auto kWall = static_cast<std::uint8_t>(Kind::boundary);
 constexpr auto kBlock = static_cast<std::uint8_t>(Kind::block);
 
-/// A [[structure]] entry: a box, optionally split into nx x ny x nz blocks.
-struct Structure {
-    std::string name;
-    Vec3d lo, hi;
-    std::array<long, 3> split{1, 1, 1};
-    double density = 2400, E = 1e9, nu = 0.3;
-    double restitution = 0.5, floor_restitution = 0.5;
-    double friction = 0.5, floor_friction = 0.5;
-    Vec3d velocity = Vec3d::Zero(), angular_velocity = Vec3d::Zero();
-    Vec3d load = Vec3d::Zero(); ///< external force on each block of the structure, N
-    double load_start = 0;      ///< s
+/// An external force on blocks: a [[load]] entry, or a structure's `load` (on each of its
+/// blocks at their centres). F(t) = force + rate (t - start) from t = start, applied at a point
+/// fixed in the block (default its centre), so an off-centre load also gives a torque.
+struct LoadSpec {
+    int structure = 0;
+    std::optional<std::array<long, 3>> cell; ///< one block of the split grid, else all
+    Vec3d force = Vec3d::Zero(), rate = Vec3d::Zero();
+    double start = 0;
+    std::optional<Vec3d> point; ///< world point at t = 0
 };
 
-/// One rigid block: the body table row, in double precision.
-struct Body {
-    int structure = 0;
-    std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
-    std::uint32_t slot_begin = 0, slot_end = 0;
-    double face = 1; ///< particles on the block's largest face
-    double mass = 0;
-    Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
-    Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
-    Vec3d R = Vec3d::Zero(), R_n = Vec3d::Zero(), R0 = Vec3d::Zero();
-    Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
-    Vec3d L = Vec3d::Zero(), L_n = Vec3d::Zero();
-    Vec3d omega = Vec3d::Zero();
-    // Wrench of the latest half-step (without gravity and load) and its parts.
-    Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
-    Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
-    // Maxima over the run.
-    double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
+/// A load resolved onto one body.
+struct Load {
+    int body = 0;
+    Vec3d force = Vec3d::Zero(), rate = Vec3d::Zero();
+    double start = 0;
+    Vec3d offset = Vec3d::Zero(); ///< point of application, body frame
 
-    /// Rotation since t = 0 (the block's lattice axes are the world axes turned by it).
-    Quatd turn() const { return (q * q_init.conjugate()).normalized(); }
-    double rotation_deg() const {
-        const double w = std::min(1.0, std::abs(turn().w()));
-        return 2 * std::acos(w) * 180 / std::numbers::pi;
+    Vec3d at(double t) const {
+        return t >= start ? Vec3d(force + rate * (t - start)) : Vec3d(Vec3d::Zero());
     }
 };
 
@@ -110,27 +93,38 @@ public:
         h_ = sim.param("h");
         for (int a = 0; a < 3; ++a)
             gravity_[a] = sim.param(std::string("gravity_") + "xyz"[a]);
+        sys_ = &sim.shared<BlockSystem>("blocks");
+        sys_->dp = dp_;
         Section b = root.table("blocks");
         wall_force_ = b.boolean("wall_force", false);
         int k = 0;
-        for (auto& t : root.tables("structure"))
-            structures_.push_back(read_structure(sim, t, k++));
-        if (structures_.empty())
+        for (auto& t : root.tables("structure")) {
+            sys_->structures.push_back(read_structure(sim, t, k));
+            LoadSpec l;
+            l.structure = k++;
+            l.force = t.vec3("load", Vec3d::Zero());
+            l.start = t.number("load_start", 0.0);
+            if (l.force != Vec3d::Zero())
+                load_specs_.push_back(l);
+        }
+        if (sys_->structures.empty())
             log::warn("blocks: no [[structure]] in the case");
+        for (auto& t : root.tables("load"))
+            read_load(t);
         // Pair laws: between structures (mean restitution and friction) and against walls
         // (the wall taken as the structure's own material).
-        const std::size_t ns = structures_.size();
-        laws_.resize(ns * ns);
+        const std::size_t ns = sys_->structures.size();
+        sys_->laws.resize(ns * ns);
         for (std::size_t i = 0; i < ns; ++i)
             for (std::size_t j = 0; j < ns; ++j) {
-                const auto& a = structures_[i];
-                const auto& c = structures_[j];
-                laws_[i * ns + j] = ContactLaw::make(a.E, a.nu, c.E, c.nu, dp_,
-                                                     0.5 * (a.restitution + c.restitution),
-                                                     0.5 * (a.friction + c.friction));
+                const auto& a = sys_->structures[i];
+                const auto& c = sys_->structures[j];
+                sys_->laws[i * ns + j] = ContactLaw::make(a.E, a.nu, c.E, c.nu, dp_,
+                                                          0.5 * (a.restitution + c.restitution),
+                                                          0.5 * (a.friction + c.friction));
             }
-        for (const auto& s : structures_)
-            wall_laws_.push_back(
+        for (const auto& s : sys_->structures)
+            sys_->wall_laws.push_back(
                 ContactLaw::make(s.E, s.nu, s.E, s.nu, dp_, s.floor_restitution, s.floor_friction));
         sph_.dp = dp_;
         sph_.h = h_;
@@ -210,14 +204,17 @@ public:
             .writes(global_res("dt_limit.contact"))
             .body = [this](NodeContext& c) { contacts(c); };
 
-        d.node("sum", stage::kSums)
-            .reads(field_res("fluid_force"))
-            .reads(field_res("block_arm"))
-            .reads(field_res("kind"))
-            .reads(struct_res("blocks.slots"))
-            .reads(struct_res("blocks.contacts"))
-            .writes(struct_res("blocks.wrench"))
-            .body = [this](NodeContext& c) { sum(c); };
+        auto& sum_node = d.node("sum", stage::kSums)
+                             .reads(field_res("fluid_force"))
+                             .reads(field_res("block_arm"))
+                             .reads(field_res("kind"))
+                             .reads(struct_res("blocks.slots"))
+                             .reads(struct_res("blocks.contacts"))
+                             .writes(struct_res("blocks.wrench"));
+        if (sys_)
+            for (const auto& w : sys_->wrench_sources)
+                sum_node.reads(w.resource);
+        sum_node.body = [this](NodeContext& c) { sum(c); };
 
         d.node("integrate", stage::kIntegrate)
             .reads(struct_res("blocks.wrench"))
@@ -234,8 +231,10 @@ public:
     void create_particles(Simulation& sim) override {
         auto& st = sim.store();
         std::uint32_t slot = 0;
-        for (std::size_t s = 0; s < structures_.size(); ++s) {
-            const auto& S = structures_[s];
+        for (std::size_t s = 0; s < sys_->structures.size(); ++s) {
+            auto& S = sys_->structures[s];
+            S.first_body = static_cast<int>(sys_->bodies.size());
+            S.bodies = static_cast<int>(S.split[0] * S.split[1] * S.split[2]);
             std::array<long, 3> n;
             for (int a = 0; a < 3; ++a)
                 n[a] = static_cast<long>(std::floor((S.hi[a] - S.lo[a]) / dp_ + 1e-9));
@@ -253,7 +252,7 @@ public:
                         body.structure = static_cast<int>(s);
                         body.cell = {bi, bj, bk};
                         body.slot_begin = slot;
-                        const int id = static_cast<int>(bodies_.size());
+                        const int id = static_cast<int>(sys_->bodies.size());
                         auto range = [&](int a, long c) {
                             return std::pair<long, long>{c * n[a] / S.split[a],
                                                          (c + 1) * n[a] / S.split[a]};
@@ -280,7 +279,7 @@ public:
                                                        j == j1 - 1 || k == k0 || k == k1 - 1);
                                 }
                         body.slot_end = slot;
-                        bodies_.push_back(body);
+                        sys_->bodies.push_back(body);
                     }
         }
     }
@@ -295,7 +294,7 @@ public:
         const std::size_t removed = sim.remove_particles([&](Index i) {
             if (kind[i] != kFluid)
                 return false;
-            for (const auto& S : structures_)
+            for (const auto& S : sys_->structures)
                 if ((pos[i].array() > S.lo.array() - half + e).all() &&
                     (pos[i].array() < S.hi.array() + half - e).all())
                     return true;
@@ -313,14 +312,14 @@ public:
         for (std::size_t i = 0; i < st.size(); ++i)
             if (kind[i] != kBlock)
                 bid[i] = -1;
-        nslots_ = bodies_.empty() ? 0 : bodies_.back().slot_end;
+        nslots_ = sys_->bodies.empty() ? 0 : sys_->bodies.back().slot_end;
         index_.assign(nslots_, 0);
         rebuild_slots(st);
         const auto pos = st.positions();
         auto off = st.get<Vec3d>(offset_);
         auto arm = st.get<Vec3d>(arm_);
-        for (auto& b : bodies_) {
-            const auto& S = structures_[b.structure];
+        for (auto& b : sys_->bodies) {
+            const auto& S = sys_->structures[b.structure];
             std::vector<Vec3d> x;
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
                 x.push_back(pos[index_[s]]);
@@ -340,10 +339,11 @@ public:
                 off[i] = b.q.conjugate() * arm[i];
             }
         }
+        resolve_loads();
         auto vel = st.get<Vec3f>(velocity_);
         for (std::uint32_t s = 0; s < nslots_; ++s) {
             const Index i = index_[s];
-            const auto& b = bodies_[bid[i]];
+            const auto& b = sys_->bodies[bid[i]];
             vel[i] = (b.V + b.omega.cross(arm[i])).cast<float>();
         }
         springs_.assign(std::size_t(nslots_) * kMaxContacts, Spring{});
@@ -353,11 +353,11 @@ public:
         contact_force_.assign(nslots_, Vec3d::Zero());
         wall_contact_.assign(nslots_, Vec3d::Zero());
         slot_limit_.assign(nslots_, DtLimit{});
-        neff_.assign(bodies_.size() * (bodies_.size() + 1), 0.0);
+        neff_.assign(sys_->bodies.size() * (sys_->bodies.size() + 1), 0.0);
         cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
-        for (std::size_t s = 0; s < structures_.size(); ++s) {
-            const auto& S = structures_[s];
-            const auto& w = wall_laws_[s];
+        for (std::size_t s = 0; s < sys_->structures.size(); ++s) {
+            const auto& S = sys_->structures[s];
+            const auto& w = sys_->wall_laws[s];
             log::info(
                 "blocks: structure '{}': {} blocks, density {} kg/m3, E {:.3g} Pa, nu {}, "
                 "k_n {:.4g} N/m^1.5 against walls, restitution {} / floor {} (floor damping c "
@@ -374,19 +374,20 @@ public:
         // fall through dp).
         double dt = std::numeric_limits<double>::infinity();
         const double g = gravity_.norm();
-        for (const auto& b : bodies_) {
-            const auto& S = structures_[b.structure];
+        for (const auto& b : sys_->bodies) {
+            const auto& S = sys_->structures[b.structure];
             const double v =
                 std::max(S.velocity.norm() + S.angular_velocity.norm() * (S.hi - S.lo).norm(),
                          std::sqrt(2 * g * dp_) + 1e-3);
-            const double tc = hertz_contact_time(b.mass / b.face, wall_laws_[b.structure].kn, v);
+            const double tc =
+                hertz_contact_time(b.mass / b.face, sys_->wall_laws[b.structure].kn, v);
             dt = std::min(dt, tc / 40);
         }
         return dt;
     }
 
     void sample(Simulation& sim) override {
-        if (bodies_.empty() || !sim.writes_output())
+        if (sys_->bodies.empty() || !sim.writes_output())
             return;
         if (!blocks_csv_.is_open()) {
             blocks_csv_ = CsvWriter(
@@ -403,8 +404,8 @@ public:
             forces_csv_ = CsvWriter(sim.out_dir() / "forces.csv", cols, 17);
         }
         const double t = sim.time();
-        for (std::size_t i = 0; i < bodies_.size(); ++i) {
-            const auto& b = bodies_[i];
+        for (std::size_t i = 0; i < sys_->bodies.size(); ++i) {
+            const auto& b = sys_->bodies[i];
             blocks_csv_.row({t,
                              double(i),
                              b.R[0],
@@ -437,11 +438,11 @@ public:
             forces_csv_.row(r);
         };
         Vec3d total = Vec3d::Zero();
-        std::vector<Vec3d> per(structures_.size(), Vec3d::Zero());
-        for (std::size_t i = 0; i < bodies_.size(); ++i) {
-            row(double(i), bodies_[i].F_fluid, Vec3d::Zero());
-            per[bodies_[i].structure] += bodies_[i].F_fluid;
-            total += bodies_[i].F_fluid;
+        std::vector<Vec3d> per(sys_->structures.size(), Vec3d::Zero());
+        for (std::size_t i = 0; i < sys_->bodies.size(); ++i) {
+            row(double(i), sys_->bodies[i].F_fluid, Vec3d::Zero());
+            per[sys_->bodies[i].structure] += sys_->bodies[i].F_fluid;
+            total += sys_->bodies[i].F_fluid;
         }
         for (std::size_t s = 0; s < per.size(); ++s)
             row(-1.0 - double(s), per[s], Vec3d::Zero());
@@ -454,9 +455,9 @@ public:
         toml::table blocks;
         double most = -1;
         int most_id = -1;
-        for (std::size_t i = 0; i < bodies_.size(); ++i) {
-            const auto& b = bodies_[i];
-            const auto& S = structures_[b.structure];
+        for (std::size_t i = 0; i < sys_->bodies.size(); ++i) {
+            const auto& b = sys_->bodies[i];
+            const auto& S = sys_->structures[b.structure];
             blocks.insert(std::to_string(i),
                           toml::table{{"structure", S.name},
                                       {"cell", toml::array{b.cell[0], b.cell[1], b.cell[2]}},
@@ -522,12 +523,60 @@ private:
             t.fail("floor_friction", "must be >= 0");
         S.velocity = t.vec3("velocity", Vec3d::Zero());
         S.angular_velocity = t.vec3("angular_velocity", Vec3d::Zero());
-        S.load = t.vec3("load", Vec3d::Zero());
-        S.load_start = t.number("load_start", 0.0);
-        for (const auto& o : structures_)
+        for (const auto& o : sys_->structures)
             if (o.name == S.name)
                 t.fail("name", "'" + S.name + "' is used by another structure");
         return S;
+    }
+
+    void read_load(Section& t) {
+        LoadSpec l;
+        const std::string name = t.string("structure");
+        l.structure = sys_->find(name);
+        if (l.structure < 0)
+            t.fail("structure", "no [[structure]] is named '" + name + "'");
+        const auto& S = sys_->structures[l.structure];
+        if (t.has("block")) {
+            const Vec3d c = t.vec3("block");
+            std::array<long, 3> cell;
+            for (int a = 0; a < 3; ++a) {
+                if (c[a] != std::floor(c[a]) || c[a] < 0 || c[a] >= double(S.split[a]))
+                    t.fail("block", "must be 3 integers, the block's place in the structure's "
+                                    "split grid (0 <= i < split)");
+                cell[a] = static_cast<long>(c[a]);
+            }
+            l.cell = cell;
+        }
+        l.force = t.vec3("force", Vec3d::Zero());
+        l.rate = t.vec3("rate", Vec3d::Zero());
+        l.start = t.number("start", 0.0);
+        if (!(l.start >= 0))
+            t.fail("start", "must be >= 0 (s)");
+        if (t.has("point"))
+            l.point = t.vec3("point");
+        if (l.force == Vec3d::Zero() && l.rate == Vec3d::Zero())
+            t.fail("force", "a [[load]] needs a non-zero force or rate");
+        load_specs_.push_back(l);
+    }
+
+    /// The loads on each body, once the bodies have their centre and frame.
+    void resolve_loads() {
+        loads_.clear();
+        for (const auto& l : load_specs_) {
+            const auto& S = sys_->structures[l.structure];
+            for (int bi = S.first_body; bi < S.first_body + S.bodies; ++bi) {
+                const Body& b = sys_->bodies[bi];
+                if (l.cell && *l.cell != b.cell)
+                    continue;
+                Load r;
+                r.body = bi;
+                r.force = l.force;
+                r.rate = l.rate;
+                r.start = l.start;
+                r.offset = l.point ? b.offset(*l.point) : Vec3d::Zero();
+                loads_.push_back(r);
+            }
+        }
     }
 
     /// Slot -> store index, after particles were added or re-sorted.
@@ -579,7 +628,7 @@ private:
     };
 
     void fluid(NodeContext& c) {
-        if (bodies_.empty() && !wall_force_)
+        if (sys_->bodies.empty() && !wall_force_)
             return;
         FluidKernel k{*this,
                       c.read<std::uint8_t>(kind_),
@@ -611,7 +660,7 @@ private:
             if (r2 >= r2max || kind[l] == kFluid || (kind[l] != kWall && kind[l] != kBlock))
                 return;
             const int A = bid[k];
-            const Body& a = m.bodies_[A];
+            const Body& a = m.sys_->bodies[A];
             const Vec3d vk = a.V + a.omega.cross(arm[k]);
             Candidate cd;
             cd.partner_id = id[l];
@@ -625,7 +674,7 @@ private:
                     return;
                 cd.body = B;
                 cd.g = block_contact(dx, frames[std::min(A, B)], m.dp_);
-                const Body& b = m.bodies_[B];
+                const Body& b = m.sys_->bodies[B];
                 cd.v = vk - (b.V + b.omega.cross(arm[l]));
             }
             // Touching, or about to (within kApproach dp, closing): the latter only limit dt.
@@ -642,14 +691,14 @@ private:
 
     std::size_t neff_index(int A, int B) const {
         // Canonical (lower id first) so that both sides of a pair read the same count.
-        const std::size_t nb = bodies_.size();
+        const std::size_t nb = sys_->bodies.size();
         if (B < 0)
             return std::size_t(A) * (nb + 1) + nb;
         return std::size_t(std::min(A, B)) * (nb + 1) + std::size_t(std::max(A, B));
     }
 
     void contacts(NodeContext& c) {
-        if (bodies_.empty())
+        if (sys_->bodies.empty())
             return;
         auto& st = c.store();
         if (st.generation() != generation_)
@@ -657,9 +706,9 @@ private:
         const bool corr = c.phase() == Phase::corrector;
         const double dt = c.step().dt;
         std::vector<Eigen::Matrix3d>& frames = frames_;
-        frames.resize(bodies_.size());
-        for (std::size_t b = 0; b < bodies_.size(); ++b)
-            frames[b] = bodies_[b].turn().toRotationMatrix();
+        frames.resize(sys_->bodies.size());
+        for (std::size_t b = 0; b < sys_->bodies.size(); ++b)
+            frames[b] = sys_->bodies[b].turn().toRotationMatrix();
         const auto slot = c.read<std::int32_t>(slot_);
         const auto bid = c.read<std::int32_t>(block_id_);
         const auto own_id = std::as_const(st).get<std::uint64_t>(id_);
@@ -671,10 +720,10 @@ private:
 
         // Touching weight per pair of bodies (and body-wall): each contact gets the pair's
         // reduced mass divided by it, so a face of many contacts restitutes like one contact.
-        const std::size_t nb = bodies_.size();
+        const std::size_t nb = sys_->bodies.size();
         std::fill(neff_.begin(), neff_.end(), 0.0);
         tbb::parallel_for(std::size_t(0), nb, [&](std::size_t A) {
-            const Body& a = bodies_[A];
+            const Body& a = sys_->bodies[A];
             for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
                 for (int q = 0; q < ncand_[s]; ++q) {
                     const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
@@ -685,12 +734,12 @@ private:
         });
 
         const double inv_cfl = 1.0 / cfl_;
-        const std::size_t ns = structures_.size();
+        const std::size_t ns = sys_->structures.size();
         tbb::parallel_for(tbb::blocked_range<std::uint32_t>(0, nslots_, 256), [&](const auto& r) {
             for (std::uint32_t s = r.begin(); s < r.end(); ++s) {
                 const Index i = index_[s];
                 const int A = bid[i];
-                const Body& a = bodies_[A];
+                const Body& a = sys_->bodies[A];
                 Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero();
                 DtLimit lim;
                 Spring* keep = &springs_[std::size_t(s) * kMaxContacts];
@@ -700,13 +749,13 @@ private:
                 int nkeep = 0;
                 for (int q = 0; q < ncand_[s]; ++q) {
                     const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
-                    const ContactLaw& law = cd.body < 0
-                                                ? wall_laws_[a.structure]
-                                                : laws_[std::size_t(a.structure) * ns +
-                                                        std::size_t(bodies_[cd.body].structure)];
+                    const ContactLaw& law =
+                        cd.body < 0 ? sys_->wall_laws[a.structure]
+                                    : sys_->laws[std::size_t(a.structure) * ns +
+                                                 std::size_t(sys_->bodies[cd.body].structure)];
                     double mstar = a.mass;
                     if (cd.body >= 0) {
-                        const double mb = bodies_[cd.body].mass;
+                        const double mb = sys_->bodies[cd.body].mass;
                         mstar = a.mass * mb / (a.mass + mb);
                     }
                     const double vn = cd.v.dot(cd.g.n);
@@ -715,7 +764,7 @@ private:
                         // whole face met at once (the smallest share of the mass a contact
                         // can get), so the step resolves the impact from its start.
                         const double faces =
-                            std::max(a.face, cd.body >= 0 ? bodies_[cd.body].face : 0.0);
+                            std::max(a.face, cd.body >= 0 ? sys_->bodies[cd.body].face : 0.0);
                         const double tc = hertz_contact_time(mstar / faces, law.kn, vn);
                         take(lim, tc / 40 * inv_cfl, own_id[i]);
                         continue;
@@ -732,9 +781,12 @@ private:
                         }
                     const auto cf =
                         contact_force(law, cd.g, cd.v, mstar, xi, corr ? 0.5 * dt : 0, dt);
-                    f += cf.f;
+                    Vec3d fc = cf.f;
+                    if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure)
+                        fc *= sys_->same_structure_contact_scale;
+                    f += fc;
                     if (cd.body < 0)
-                        fw += cf.f;
+                        fw += fc;
                     if (corr)
                         keep[nkeep++] = {cd.partner_id, cf.xi};
                     const double v =
@@ -757,7 +809,7 @@ private:
     /// Force of the walls on fluid and blocks in the latest half-step (with wall_force).
     Vec3d wall_total() const {
         Vec3d f = -walls_fluid_;
-        for (const auto& b : bodies_)
+        for (const auto& b : sys_->bodies)
             f += b.F_wall;
         return f;
     }
@@ -771,8 +823,8 @@ private:
     void sum(NodeContext& c) {
         const auto ff = c.read<Vec3f>(fluid_force_);
         const auto arm = c.read<Vec3d>(arm_);
-        tbb::parallel_for(std::size_t(0), bodies_.size(), [&](std::size_t bi) {
-            Body& b = bodies_[bi];
+        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
+            Body& b = sys_->bodies[bi];
             Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), Ff = Vec3d::Zero(), Fw = Vec3d::Zero();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
                 const Index i = index_[s];
@@ -782,6 +834,11 @@ private:
                 T += arm[i].cross(f);
                 Ff += fl;
                 Fw += wall_contact_[s];
+            }
+            // Other modules' forces on whole bodies (e.g. bonds), in registration order.
+            for (const auto& w : sys_->wrench_sources) {
+                F += (*w.force)[bi];
+                T += (*w.torque)[bi];
             }
             b.F = F;
             b.T = T;
@@ -804,15 +861,24 @@ private:
 
     // --- blocks.integrate ---------------------------------------------------------------------
     void integrate(NodeContext& c) {
-        if (bodies_.empty())
+        if (sys_->bodies.empty())
             return;
         const bool pred = c.phase() == Phase::predictor;
         const double dt = c.step().dt;
-        const double t_mid = c.step().time + 0.5 * dt;
-        for (auto& b : bodies_) {
-            const auto& S = structures_[b.structure];
-            const Vec3d load = t_mid >= S.load_start ? S.load : Vec3d::Zero();
-            const Vec3d A = (b.F + load) / b.mass + gravity_;
+        // External loads at the time of the rates: t_n in the predictor, t_n+1/2 in the corrector.
+        const double t_rates = c.step().time + (pred ? 0.0 : 0.5 * dt);
+        load_force_.assign(sys_->bodies.size(), Vec3d::Zero());
+        load_torque_.assign(sys_->bodies.size(), Vec3d::Zero());
+        for (const auto& l : loads_) {
+            const Body& b = sys_->bodies[l.body];
+            const Vec3d f = l.at(t_rates);
+            load_force_[l.body] += f;
+            load_torque_[l.body] += (b.q * l.offset).cross(f);
+        }
+        for (std::size_t bi = 0; bi < sys_->bodies.size(); ++bi) {
+            Body& b = sys_->bodies[bi];
+            const Vec3d A = (b.F + load_force_[bi]) / b.mass + gravity_;
+            const Vec3d T = b.T + load_torque_[bi];
             if (pred) {
                 b.R_n = b.R;
                 b.V_n = b.V;
@@ -820,14 +886,14 @@ private:
                 b.q_n = b.q;
                 b.V = b.V_n + 0.5 * dt * A;
                 b.R = b.R_n + 0.5 * dt * b.V_n;
-                b.L = b.L_n + 0.5 * dt * b.T;
+                b.L = b.L_n + 0.5 * dt * T;
                 b.q = free_rotation(b.moments, b.q_n, b.L_n, 0.5 * dt);
             } else {
                 b.V = b.V_n + dt * A;
                 b.R = b.R_n + 0.5 * dt * (b.V_n + b.V);
-                const Vec3d Lh = b.L_n + 0.5 * dt * b.T;
+                const Vec3d Lh = b.L_n + 0.5 * dt * T;
                 b.q = free_rotation(b.moments, b.q_n, Lh, dt);
-                b.L = Lh + 0.5 * dt * b.T;
+                b.L = Lh + 0.5 * dt * T;
                 b.A = A;
                 b.max_disp = std::max(b.max_disp, (b.R - b.R0).norm());
                 b.max_speed = std::max(b.max_speed, b.V.norm());
@@ -838,7 +904,7 @@ private:
         }
         if (!pred) {
             Vec3d total = Vec3d::Zero();
-            for (const auto& b : bodies_)
+            for (const auto& b : sys_->bodies)
                 total += b.F_fluid;
             peak_fluid_force_ = std::max(peak_fluid_force_, total.norm());
             if (wall_force_) {
@@ -852,9 +918,9 @@ private:
         auto arm = c.write<Vec3d>(arm_);
         const auto off = c.read<Vec3d>(offset_);
         const Domain& dom = sim_->domain();
-        outside_.assign(bodies_.size(), 0);
-        tbb::parallel_for(std::size_t(0), bodies_.size(), [&](std::size_t bi) {
-            const Body& b = bodies_[bi];
+        outside_.assign(sys_->bodies.size(), 0);
+        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
+            const Body& b = sys_->bodies[bi];
             const Eigen::Matrix3d Q = b.q.toRotationMatrix();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
                 const Index i = index_[s];
@@ -866,11 +932,11 @@ private:
         });
         // A block is never dropped piecemeal like an escaping fluid particle: leaving the
         // domain stops the run.
-        for (std::size_t bi = 0; bi < bodies_.size(); ++bi)
+        for (std::size_t bi = 0; bi < sys_->bodies.size(); ++bi)
             if (outside_[bi]) {
-                const Body& b = bodies_[bi];
+                const Body& b = sys_->bodies[bi];
                 throw Error("block " + std::to_string(bi) + " of structure '" +
-                            structures_[b.structure].name + "' left the domain at t = " +
+                            sys_->structures[b.structure].name + "' left the domain at t = " +
                             std::to_string(c.step().time) + " s (centre at " +
                             std::to_string(b.R[0]) + ", " + std::to_string(b.R[1]) + ", " +
                             std::to_string(b.R[2]) + " m): enlarge [domain] or add walls");
@@ -909,12 +975,14 @@ private:
                                     continue;
                                 if ((pos[i] - pos[j]).squaredNorm() >= lim2)
                                     continue;
-                                const auto& S = structures_[bodies_[bid[i]].structure];
+                                const auto& S = sys_->structures[sys_->bodies[bid[i]].structure];
                                 const std::string other =
                                     kind[j] == kWall
                                         ? std::string("a wall")
                                         : "structure '" +
-                                              structures_[bodies_[bid[j]].structure].name + "'";
+                                              sys_->structures[sys_->bodies[bid[j]].structure]
+                                                  .name +
+                                              "'";
                                 throw Error(sim.config().file() + ": structure '" + S.name +
                                             "' overlaps " + other +
                                             " (particles closer than dp): move it clear");
@@ -929,9 +997,9 @@ private:
     bool wall_force_ = false, viscous_ = false, viscous_walls_ = false;
     SphParams sph_;
     WendlandC2 kernel_;
-    std::vector<Structure> structures_;
-    std::vector<ContactLaw> laws_, wall_laws_;
-    std::vector<Body> bodies_;
+    BlockSystem* sys_ = nullptr; ///< sim.shared<BlockSystem>("blocks")
+    std::vector<LoadSpec> load_specs_;
+    std::vector<Load> loads_;
     std::uint32_t nslots_ = 0;
     std::vector<Index> index_; ///< slot -> store index
     std::uint64_t generation_ = ~std::uint64_t(0);
@@ -944,6 +1012,7 @@ private:
     std::vector<double> neff_;
     std::vector<Eigen::Matrix3d> frames_;
     std::vector<char> outside_;
+    std::vector<Vec3d> load_force_, load_torque_;
     std::vector<char> surface_; ///< per slot: on its block's surface
     DtLimit* limit_ = nullptr;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();

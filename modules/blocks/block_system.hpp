@@ -1,0 +1,96 @@
+// What the blocks module shares with modules that act on blocks (the bonds module, a user's
+// plugin): the structures, the body table and the contact laws, plus a way to add forces and
+// torques to the bodies. It is the object sim.shared<BlockSystem>("blocks").
+//
+// Access from nodes goes through the graph like any data: the body table is the resource
+// struct:blocks.bodies (written by blocks.integrate, read by anything that needs the block
+// state), and a wrench source is a resource its owner's node writes and blocks.sum reads.
+#pragma once
+#include "blocks/contact.hpp"
+#include "blocks/rigid.hpp"
+
+#include <array>
+#include <numbers>
+#include <string>
+#include <vector>
+
+namespace sabo {
+
+/// A [[structure]] entry: a box, optionally split into nx x ny x nz blocks.
+struct Structure {
+    std::string name;
+    Vec3d lo, hi;
+    std::array<long, 3> split{1, 1, 1};
+    double density = 2400, E = 1e9, nu = 0.3;
+    double restitution = 0.5, floor_restitution = 0.5;
+    double friction = 0.5, floor_friction = 0.5;
+    Vec3d velocity = Vec3d::Zero(), angular_velocity = Vec3d::Zero();
+    int first_body = 0, bodies = 0; ///< its blocks are bodies [first_body, first_body + bodies)
+};
+
+/// One rigid block: the body table row, in double precision.
+struct Body {
+    int structure = 0;
+    std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
+    std::uint32_t slot_begin = 0, slot_end = 0;
+    double face = 1; ///< particles on the block's largest face
+    double mass = 0;
+    Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
+    Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
+    Vec3d R = Vec3d::Zero(), R_n = Vec3d::Zero(), R0 = Vec3d::Zero();
+    Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
+    Vec3d L = Vec3d::Zero(), L_n = Vec3d::Zero();
+    Vec3d omega = Vec3d::Zero();
+    // Wrench of the latest half-step (without gravity and loads) and its parts.
+    Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
+    Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
+    // Maxima over the run.
+    double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
+
+    /// World position of a body-frame offset d (x = R + Q d) and the velocity of that point.
+    Vec3d point(const Vec3d& d) const { return R + q * d; }
+    Vec3d point_velocity(const Vec3d& x) const { return V + omega.cross(x - R); }
+    /// Body-frame offset of a world point.
+    Vec3d offset(const Vec3d& x) const { return q.conjugate() * (x - R); }
+    /// Rotation since t = 0 (the block's lattice axes are the world axes turned by it).
+    Quatd turn() const { return (q * q_init.conjugate()).normalized(); }
+    double rotation_deg() const {
+        const double w = std::min(1.0, std::abs(turn().w()));
+        return 2 * std::acos(w) * 180 / std::numbers::pi;
+    }
+};
+
+/// Forces and torques (about each body's centre R) that another module adds to every body in
+/// each half-step. Register in configure(); the module's node declares writes(resource) and
+/// fills force and torque (one entry per body); blocks.sum reads the resource and adds them.
+struct WrenchSource {
+    std::string resource;
+    const std::vector<Vec3d>* force = nullptr;
+    const std::vector<Vec3d>* torque = nullptr;
+};
+
+struct BlockSystem {
+    double dp = 0;
+    std::vector<Structure> structures;
+    /// Filled in blocks' create_particles() (slots) and initialize() (mass, frame, state).
+    std::vector<Body> bodies;
+    /// Contact laws between structures s and t (laws[s * n + t]) and of structure s against walls.
+    std::vector<ContactLaw> laws, wall_laws;
+    std::vector<WrenchSource> wrench_sources;
+    /// Factor on the contact force between two blocks of one structure (1; the bonds module's
+    /// mode "literal" sets 1 - alpha). Set in configure().
+    double same_structure_contact_scale = 1;
+
+    const ContactLaw& law(int s, int t) const {
+        return laws[std::size_t(s) * structures.size() + std::size_t(t)];
+    }
+    /// Index of the structure of this name, -1 if none.
+    int find(const std::string& name) const {
+        for (std::size_t s = 0; s < structures.size(); ++s)
+            if (structures[s].name == name)
+                return static_cast<int>(s);
+        return -1;
+    }
+};
+
+} // namespace sabo
