@@ -1,0 +1,1 @@
+sabo_module(NAME bonds SOURCES bonds.cpp)

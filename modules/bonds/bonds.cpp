@@ -1,0 +1,603 @@
+// The bonds module (PHYSICS.md §5): elastic-plastic bonds between the constituent particles of
+// neighbouring blocks of one structure (and, as an option, between its bottom blocks and the
+// foundation), with strengths degraded by alpha. The law is in bond_law.hpp.
+//
+// Node:
+//   bonds.forces  (stage 30) every bond's force from the body table alone (positions and
+//                 velocities of the bond's two points follow from each block's centre, frame,
+//                 velocity and spin), then the force and torque on each block, summed over its
+//                 bonds in bond order; the bond time-step limit. It reads no particle field and
+//                 no cell list, so the graph runs it beside the fluid's pair forces. The state
+//                 (spring, plastic slip, breakage) is committed in the corrector only.
+// blocks.sum adds the result to each block (a BlockSystem wrench source).
+//
+// [bonds] mode = "literal" makes no bond and instead scales the contact force between blocks
+// of one structure by (1 - alpha): the method's literal F = F_fb + (1 - alpha) F_pb, kept for
+// comparison (at alpha = 1 the blocks of a structure then pass through each other).
+#include "bonds/bond_law.hpp"
+
+#include "blocks/block_system.hpp"
+#include "core/log.hpp"
+#include "module/registry.hpp"
+#include "runtime/simulation.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <map>
+#include <numeric>
+#include <optional>
+
+namespace sabo {
+namespace {
+
+constexpr auto kWall = static_cast<std::uint8_t>(Kind::boundary);
+constexpr auto kBlock = static_cast<std::uint8_t>(Kind::block);
+
+/// One bond between particle k of block a and particle l of block b (b = -1: the foundation,
+/// l a wall particle). Geometry is kept in each block's frame; it never changes.
+struct Bond {
+    int a = 0, b = -1;
+    int structure = 0;
+    Vec3d da = Vec3d::Zero();    ///< k in a's body frame
+    Vec3d db = Vec3d::Zero();    ///< l in b's body frame, or l's world position for the foundation
+    Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - (x_l + shift)
+    Vec3d n0 = Vec3d::UnitZ();   ///< rest direction l -> k in a's body frame (world: foundation)
+    double d0 = 0;               ///< rest length
+    double mstar = 0;            ///< reduced mass of the two bodies / bonds between them
+    std::uint64_t id_k = 0, id_l = 0;
+};
+
+/// Committed state of a bond.
+struct BondState {
+    Vec3d xi_p = Vec3d::Zero(); ///< plastic offset, a's body frame (world for the foundation)
+    double up = 0;
+    BreakMode broken = BreakMode::none;
+    double break_time = 0;
+    Vec3d break_position = Vec3d::Zero();
+};
+
+class BondsModule final : public Module {
+public:
+    std::string name() const override { return "bonds"; }
+    std::string description() const override {
+        return "elastic-plastic bonds between neighbouring blocks of a structure, strengths "
+               "scaled by the degradation coefficient alpha";
+    }
+    std::vector<std::string> dependencies() const override { return {"blocks"}; }
+
+    void configure(Simulation& sim, Section root) override {
+        sim_ = &sim;
+        sys_ = &sim.shared<BlockSystem>("blocks");
+        dp_ = sim.param("dp");
+        Section s = root.table("bonds");
+        p_.alpha = s.number("alpha", 1.0);
+        if (!(p_.alpha >= 0 && p_.alpha <= 1))
+            s.fail("alpha", "must be in [0, 1] (1 intact, lower degraded)");
+        literal_ = s.choice("mode", {"bonded", "literal"}, "bonded") == "literal";
+        // The strengths are case inputs to calibrate (PHYSICS.md §5): no defaults, except in
+        // mode literal, which makes no bond (the keys are then checked but unused).
+        const std::optional<double> required =
+            literal_ ? std::optional<double>(0.0) : std::optional<double>();
+        p_.law = s.choice("law", {"hertz", "linear"}, "hertz") == "linear" ? BondLaw::linear
+                                                                           : BondLaw::hertz;
+        stiffness_factor_ = s.number("stiffness_factor", 1.0);
+        if (!(stiffness_factor_ > 0))
+            s.fail("stiffness_factor", "must be > 0 (linear law: K_n = stiffness_factor E dp)");
+        p_.shear_ratio = s.number("shear_ratio", 2.0 / 7.0);
+        if (!(p_.shear_ratio > 0))
+            s.fail("shear_ratio", "must be > 0 (tangential / normal bond stiffness)");
+        p_.sigma_t0 = s.number("sigma_t0", required);
+        if (!(p_.sigma_t0 > 0) && !literal_)
+            s.fail("sigma_t0", "must be > 0 (tensile strength of the intact bond, Pa)");
+        p_.c0 = s.number("c0", required);
+        if (!(p_.c0 >= 0))
+            s.fail("c0", "must be >= 0 (cohesion of the intact bond, Pa)");
+        const double phi = s.number("phi_b_deg", 30.0);
+        if (!(phi >= 0 && phi < 90))
+            s.fail("phi_b_deg", "must be in [0, 90) degrees");
+        p_.tan_phi = std::tan(phi * M_PI / 180);
+        p_.u_ult = s.number("u_ult", 0.1 * dp_);
+        if (!(p_.u_ult > 0))
+            s.fail("u_ult", "must be > 0 (plastic slip at which a bond breaks, m)");
+        p_.softening = s.boolean("softening", false);
+        p_.beta = s.number("damping", 0.1);
+        if (!(p_.beta >= 0))
+            s.fail("damping", "must be >= 0 (fraction of critical damping)");
+        p_.area = dp_ * dp_;
+        to_foundation_ = s.boolean("to_foundation", false);
+        names_ = s.strings("structures", {});
+        names_where_ = s.where("structures");
+        if (literal_) {
+            // No bonds: the contact between blocks of one structure carries 1 - alpha.
+            sys_->same_structure_contact_scale = 1 - p_.alpha;
+            return;
+        }
+        sys_->wrench_sources.push_back({struct_res("bonds.wrench"), &force_, &torque_});
+        limit_ = &sim.add_dt_limit("bond");
+        cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
+    }
+
+    void declare(Declarations& d) override {
+        if (literal_)
+            return;
+        d.node("forces", stage::kForces)
+            .reads(struct_res("blocks.bodies"))
+            .reads(global_res("dt"))
+            .writes(struct_res("bonds.wrench"))
+            .writes(struct_res("bonds.state"))
+            .writes(global_res("dt_limit.bond"))
+            .body = [this](NodeContext& c) { forces(c); };
+    }
+
+    void initialize(Simulation& sim) override {
+        if (literal_) {
+            log::info("bonds: mode literal: no bonds; contacts between blocks of one structure "
+                      "carry 1 - alpha = {}",
+                      1 - p_.alpha);
+            return;
+        }
+        bonded_.assign(sys_->structures.size(), names_.empty());
+        for (const auto& n : names_) {
+            const int s = sys_->find(n);
+            if (s < 0)
+                throw Error(names_where_ + ": bonds.structures names '" + n +
+                            "', which is no [[structure]]");
+            bonded_[s] = true;
+        }
+        create_bonds(sim);
+        state_.assign(bonds_.size(), BondState{});
+        eval_.assign(bonds_.size(), BondForce{});
+        mid_.assign(bonds_.size(), Vec3d::Zero());
+        limits_.assign(bonds_.size(), std::numeric_limits<double>::infinity());
+        force_.assign(sys_->bodies.size(), Vec3d::Zero());
+        torque_.assign(sys_->bodies.size(), Vec3d::Zero());
+        // Per body, its bonds in bond order with the sign of the force on it.
+        by_body_begin_.assign(sys_->bodies.size() + 1, 0);
+        for (const auto& b : bonds_) {
+            ++by_body_begin_[b.a + 1];
+            if (b.b >= 0)
+                ++by_body_begin_[b.b + 1];
+        }
+        std::partial_sum(by_body_begin_.begin(), by_body_begin_.end(), by_body_begin_.begin());
+        by_body_.assign(by_body_begin_.back(), 0);
+        std::vector<std::uint32_t> fill(by_body_begin_.begin(), by_body_begin_.end() - 1);
+        for (std::uint32_t i = 0; i < bonds_.size(); ++i) {
+            by_body_[fill[bonds_[i].a]++] = std::int64_t(i) + 1;
+            if (bonds_[i].b >= 0)
+                by_body_[fill[bonds_[i].b]++] = -(std::int64_t(i) + 1);
+        }
+        for (std::size_t s = 0; s < sys_->structures.size(); ++s) {
+            if (!bonded_[s])
+                continue;
+            const auto& S = sys_->structures[s];
+            std::size_t between = 0, foundation = 0;
+            for (const auto& b : bonds_)
+                if (b.structure == int(s))
+                    ++(b.b < 0 ? foundation : between);
+            const double kn = law_for(int(s)).kn;
+            log::info("bonds: structure '{}': {} bonds between its {} blocks, {} to the "
+                      "foundation; alpha {}, {} law, k_n {:.4g} {}, breaks in tension at {:.4g} "
+                      "N ({:.3g} dp opening), shear cohesion {:.4g} N per bond",
+                      S.name, between, S.bodies, foundation, p_.alpha,
+                      p_.law == BondLaw::hertz ? "hertz" : "linear", kn,
+                      p_.law == BondLaw::hertz ? "N/m^1.5" : "N/m",
+                      p_.alpha * p_.sigma_t0 * p_.area,
+                      bond_spring_inverse(p_.law, kn, p_.sigma_t0 * p_.area) / dp_,
+                      p_.alpha * p_.c0 * p_.area);
+        }
+        if (bonds_.empty())
+            log::warn("bonds: no bonds were made (no two blocks of a bonded structure touch{})",
+                      to_foundation_ ? ", no bottom block sits on a wall" : "");
+    }
+
+    double initial_dt(const Simulation&) const override {
+        // The limit of bonds at rest (bond_time: a Hertz bond counts as stiff as at its break).
+        double dt = std::numeric_limits<double>::infinity();
+        for (std::size_t i = 0; i < bonds_.size(); ++i)
+            dt = std::min(dt, bond_time(params(bonds_[i]), 0, 0, bonds_[i].mstar) / kDivisor);
+        return dt;
+    }
+
+    void sample(Simulation& sim) override {
+        if (literal_ || !sim.writes_output())
+            return;
+        if (!csv_.is_open())
+            csv_ = CsvWriter(sim.out_dir() / "bonds.csv",
+                             {"time_s", "structure", "bonds", "intact", "yielded", "broken"});
+        for (const auto& c : counts())
+            csv_.row({sim.time(), double(c.structure), double(c.total), double(c.intact),
+                      double(c.yielded), double(c.broken)});
+        std::size_t broken = 0;
+        for (const auto& s : state_)
+            broken += s.broken != BreakMode::none;
+        if (broken != written_broken_) {
+            write_breaks(sim);
+            written_broken_ = broken;
+        }
+        if (!first_logged_ && broken > 0) {
+            first_logged_ = true;
+            const auto [t, i] = first_break();
+            const auto& st = state_[i];
+            log::info("bonds: first break at t = {:.6g} s ({}) between block {} and {} of "
+                      "structure '{}' at ({:.4g}, {:.4g}, {:.4g}) m",
+                      t, st.broken == BreakMode::tension ? "tension" : "shear", bonds_[i].a,
+                      bonds_[i].b < 0 ? std::string("the foundation")
+                                      : "block " + std::to_string(bonds_[i].b),
+                      sys_->structures[bonds_[i].structure].name, st.break_position[0],
+                      st.break_position[1], st.break_position[2]);
+        }
+    }
+
+    void report(const Simulation& sim, toml::table& m) override {
+        if (literal_)
+            return;
+        if (sim.writes_output())
+            write_breaks(sim);
+        toml::table per;
+        std::size_t total = 0, broken = 0, yielded = 0;
+        for (const auto& c : counts()) {
+            total += c.total;
+            broken += c.broken;
+            yielded += c.yielded;
+            toml::table t{{"bonds", std::int64_t(c.total)},
+                          {"intact", std::int64_t(c.intact)},
+                          {"yielded", std::int64_t(c.yielded)},
+                          {"broken", std::int64_t(c.broken)},
+                          {"intact_bond_fraction", fraction(c.total - c.broken, c.total)}};
+            if (c.first_break >= 0)
+                t.insert("first_break_time", c.first_break);
+            per.insert(sys_->structures[c.structure].name, std::move(t));
+        }
+        m.insert("bonds", std::move(per));
+        m.insert("intact_bond_fraction", fraction(total - broken, total));
+        m.insert("broken_bonds", std::int64_t(broken));
+        m.insert("yielded_bonds", std::int64_t(yielded));
+        if (broken > 0)
+            m.insert("first_break_time", first_break().first);
+    }
+
+private:
+    static constexpr double kDivisor = 40; ///< steps per bond vibration time, as t_c / 40
+
+    const ContactLaw& law_for(int s) const { return sys_->law(s, s); }
+
+    /// The law's parameters for a bond (stiffnesses from its structure's material).
+    BondParams params(const Bond& b) const {
+        BondParams p = p_;
+        const auto& S = sys_->structures[b.structure];
+        const ContactLaw& c = b.b < 0 ? sys_->wall_laws[b.structure] : law_for(b.structure);
+        p.kn_contact = c.kn;
+        p.kn = p_.law == BondLaw::hertz ? c.kn : stiffness_factor_ * S.E * dp_;
+        return p;
+    }
+
+    /// Bonds between particles (1 + 1e-3) dp apart or closer at t = 0, in a fixed order (k in
+    /// slot order, partners in neighbour order).
+    void create_bonds(Simulation& sim) {
+        const auto& st = sim.store();
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        const auto ids = st.get<std::uint64_t>(st.id_field());
+        const auto bid = st.get<std::int32_t>(st.id("block_id"));
+        const auto slot = st.get<std::int32_t>(st.id("block_slot"));
+        CellList cl;
+        cl.build(sim.grid(), pos, kind);
+        std::vector<Index> by_slot;
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind[i] == kBlock) {
+                if (std::size_t(slot[i]) >= by_slot.size())
+                    by_slot.resize(std::size_t(slot[i]) + 1);
+                by_slot[slot[i]] = i;
+            }
+        const double reach2 = std::pow((1 + 1e-3) * dp_, 2);
+        std::map<std::pair<int, int>, int> pair_count;
+        for (Index k : by_slot) {
+            const int A = bid[k];
+            const Body& a = sys_->bodies[A];
+            if (!bonded_[a.structure])
+                continue;
+            cl.for_each_neighbor(k, pos, [&](Index l, const Vec3d& dx, double r2) {
+                if (r2 > reach2)
+                    return;
+                Bond b;
+                b.a = A;
+                b.structure = a.structure;
+                b.id_k = ids[k];
+                b.id_l = ids[l];
+                b.d0 = std::sqrt(r2);
+                b.n0 = a.q.conjugate() * Vec3d(dx / b.d0);
+                // The periodic image of l next to k: a whole domain length on a periodic axis.
+                const Vec3d gap = (pos[k] - dx) - pos[l];
+                const Vec3d L = sim.domain().length();
+                for (int ax = 0; ax < 3; ++ax)
+                    b.shift[ax] =
+                        std::abs(gap[ax]) > 0.5 * L[ax] ? std::copysign(L[ax], gap[ax]) : 0.0;
+                b.da = a.offset(pos[k]);
+                if (kind[l] == kBlock) {
+                    const int B = bid[l];
+                    if (B <= A || sys_->bodies[B].structure != a.structure)
+                        return; // each pair once, from the lower id; one structure only
+                    b.b = B;
+                    b.db = sys_->bodies[B].offset(pos[l]);
+                } else if (kind[l] == kWall) {
+                    // Foundation: walls below the particles of the structure's lowest blocks.
+                    if (!to_foundation_ || a.cell[2] != 0 || !(dx[2] > 0.5 * dp_))
+                        return;
+                    b.b = -1;
+                    b.db = pos[l];
+                    b.n0 = dx / b.d0; // the wall does not turn
+                } else {
+                    return;
+                }
+                ++pair_count[{b.a, b.b}];
+                bonds_.push_back(b);
+            });
+        }
+        for (auto& b : bonds_) {
+            const double ma = sys_->bodies[b.a].mass;
+            const double mr =
+                b.b < 0 ? ma : ma * sys_->bodies[b.b].mass / (ma + sys_->bodies[b.b].mass);
+            b.mstar = mr / pair_count[{b.a, b.b}];
+        }
+    }
+
+    /// Position of a bond's two points (l's image next to k) and their velocities.
+    struct Ends {
+        Vec3d xk, xl, vk, vl;
+    };
+    Ends ends(const Bond& b) const {
+        const Body& A = sys_->bodies[b.a];
+        Ends e;
+        e.xk = A.point(b.da);
+        e.vk = A.point_velocity(e.xk);
+        if (b.b >= 0) {
+            const Body& B = sys_->bodies[b.b];
+            const Vec3d xl = B.point(b.db);
+            e.vl = B.point_velocity(xl);
+            e.xl = xl + b.shift;
+        } else {
+            e.xl = b.db + b.shift;
+            e.vl = Vec3d::Zero();
+        }
+        return e;
+    }
+
+    /// One bond's force in this half-step (into eval_, mid_, limits_); the corrector commits.
+    void evaluate(std::size_t i, bool corr, double t_end) {
+        BondState& s = state_[i];
+        if (s.broken != BreakMode::none) {
+            eval_[i] = BondForce{};
+            eval_[i].broken = s.broken;
+            limits_[i] = std::numeric_limits<double>::infinity();
+            return;
+        }
+        const Bond& b = bonds_[i];
+        const BondParams p = params(b);
+        const Ends e = ends(b);
+        const Vec3d dx = e.xk - e.xl;
+        const Vec3d v = e.vk - e.vl;
+        // The bond's axis and plastic offset turn with block a (the lower id, whose lattice
+        // frame the contact also uses); a foundation bond's stay.
+        const Quatd qa = b.b >= 0 ? sys_->bodies[b.a].q : Quatd::Identity();
+        const Vec3d n = qa * b.n0;
+        const Vec3d xi_p = qa * s.xi_p;
+        const BondForce f = bond_force(p, dx, n, b.d0, v, b.mstar, xi_p, s.up);
+        mid_[i] = 0.5 * (e.xk + e.xl);
+        limits_[i] = std::numeric_limits<double>::infinity();
+        if (f.broken == BreakMode::none) {
+            const double along = dx.dot(n);
+            const double xe = (dx - along * n - f.xi_p).norm();
+            limits_[i] = bond_time(p, along - b.d0, xe, b.mstar) / kDivisor / cfl_;
+        }
+        if (corr) {
+            // The step's state is committed here only (the predictor's is a trial).
+            s.xi_p = qa.conjugate() * f.xi_p;
+            s.up = f.up;
+            if (f.broken != BreakMode::none) {
+                s.broken = f.broken;
+                s.break_time = t_end;
+                s.break_position = mid_[i];
+            }
+        }
+        eval_[i] = f;
+    }
+
+    // --- bonds.forces -------------------------------------------------------------------------
+    void forces(NodeContext& c) {
+        if (bonds_.empty())
+            return;
+        const bool corr = c.phase() == Phase::corrector;
+        const double dt = c.step().dt;
+        const double t_end = c.step().time + dt;
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, bonds_.size(), 256),
+                          [&](const auto& r) {
+                              for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                  evaluate(i, corr, t_end);
+                          });
+        // Force and torque on each block, its bonds in bond order (no thread-count dependence).
+        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
+            const Body& B = sys_->bodies[bi];
+            Vec3d F = Vec3d::Zero(), T = Vec3d::Zero();
+            for (std::uint32_t j = by_body_begin_[bi]; j < by_body_begin_[bi + 1]; ++j) {
+                const std::int64_t e = by_body_[j];
+                const std::size_t i = std::size_t(std::abs(e) - 1);
+                if (eval_[i].broken != BreakMode::none)
+                    continue;
+                const Vec3d f = e > 0 ? eval_[i].f : Vec3d(-eval_[i].f);
+                // Both ends take the force at the bond's midpoint: equal and opposite forces on
+                // one line of action keep the angular momentum of the pair.
+                Vec3d arm = mid_[i] - B.R;
+                if (e < 0)
+                    arm -= bonds_[i].shift; // B's own image of the midpoint
+                F += f;
+                T += arm.cross(f);
+            }
+            force_[bi] = F;
+            torque_[bi] = T;
+        });
+        DtLimit lim;
+        lim.dt = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, limits_.size(), 4096),
+            std::numeric_limits<double>::infinity(),
+            [&](const auto& r, double m) {
+                for (std::size_t i = r.begin(); i < r.end(); ++i)
+                    m = std::min(m, limits_[i]);
+                return m;
+            },
+            [](double x, double y) { return std::min(x, y); });
+        if (std::isfinite(lim.dt))
+            for (std::size_t i = 0; i < limits_.size(); ++i)
+                if (limits_[i] == lim.dt) {
+                    lim.id = bonds_[i].id_k;
+                    break;
+                }
+        *limit_ = lim;
+    }
+
+    struct Counts {
+        int structure = 0;
+        std::size_t total = 0, intact = 0, yielded = 0, broken = 0;
+        double first_break = -1;
+    };
+    std::vector<Counts> counts() const {
+        std::vector<Counts> out;
+        std::vector<int> row(sys_->structures.size(), -1);
+        for (std::size_t s = 0; s < sys_->structures.size(); ++s)
+            if (bonded_[s]) {
+                row[s] = int(out.size());
+                out.push_back({int(s)});
+            }
+        for (std::size_t i = 0; i < bonds_.size(); ++i) {
+            Counts& c = out[row[bonds_[i].structure]];
+            const auto& s = state_[i];
+            ++c.total;
+            if (s.broken != BreakMode::none) {
+                ++c.broken;
+                if (c.first_break < 0 || s.break_time < c.first_break)
+                    c.first_break = s.break_time;
+            } else if (s.up > 0) {
+                ++c.yielded;
+            } else {
+                ++c.intact;
+            }
+        }
+        return out;
+    }
+    static double fraction(std::size_t a, std::size_t b) { return b ? double(a) / double(b) : 1.0; }
+
+    /// (time, bond) of the earliest break (lowest bond index among equal times).
+    std::pair<double, std::size_t> first_break() const {
+        std::pair<double, std::size_t> best{std::numeric_limits<double>::infinity(), 0};
+        for (std::size_t i = 0; i < state_.size(); ++i)
+            if (state_[i].broken != BreakMode::none && state_[i].break_time < best.first)
+                best = {state_[i].break_time, i};
+        return best;
+    }
+
+    /// bonds.h5: every broken bond, ordered by break time, and bonds.xdmf to show them in
+    /// ParaView as points.
+    void write_breaks(const Simulation& sim) const {
+        std::vector<std::size_t> order;
+        for (std::size_t i = 0; i < state_.size(); ++i)
+            if (state_[i].broken != BreakMode::none)
+                order.push_back(i);
+        std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+            return state_[x].break_time < state_[y].break_time;
+        });
+        const std::size_t n = order.size();
+        auto array = [&](const std::string& name, FieldType type, std::size_t comps, auto value) {
+            SnapshotArray a;
+            a.name = name;
+            a.type = type;
+            a.rows = n;
+            a.comps = comps;
+            using T = decltype(value(std::size_t(0), std::size_t(0)));
+            a.data.resize(n * comps * sizeof(T));
+            auto* p = reinterpret_cast<T*>(a.data.data());
+            for (std::size_t r = 0; r < n; ++r)
+                for (std::size_t k = 0; k < comps; ++k)
+                    p[r * comps + k] = value(order[r], k);
+            return a;
+        };
+        std::vector<SnapshotArray> arrays;
+        arrays.push_back(array("time", FieldType::f64, 1,
+                               [&](std::size_t i, std::size_t) { return state_[i].break_time; }));
+        arrays.push_back(array("position", FieldType::f64, 3, [&](std::size_t i, std::size_t k) {
+            return state_[i].break_position[int(k)];
+        }));
+        arrays.push_back(array("structure", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
+            return std::int32_t(bonds_[i].structure);
+        }));
+        arrays.push_back(array("block_a", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
+            return std::int32_t(bonds_[i].a);
+        }));
+        arrays.push_back(array("block_b", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
+            return std::int32_t(bonds_[i].b);
+        }));
+        arrays.push_back(array("particle_a", FieldType::u64, 1,
+                               [&](std::size_t i, std::size_t) { return bonds_[i].id_k; }));
+        arrays.push_back(array("particle_b", FieldType::u64, 1,
+                               [&](std::size_t i, std::size_t) { return bonds_[i].id_l; }));
+        arrays.push_back(array("mode", FieldType::u8, 1, [&](std::size_t i, std::size_t) {
+            return std::uint8_t(state_[i].broken);
+        }));
+        arrays.push_back(array("connectivity", FieldType::i32, 1,
+                               [&](std::size_t, std::size_t) { return std::int32_t(0); }));
+        auto* conn = reinterpret_cast<std::int32_t*>(arrays.back().data.data());
+        std::iota(conn, conn + n, 0);
+        write_h5_arrays(sim.out_dir() / "bonds.h5", sim.time(), arrays);
+        if (n == 0)
+            return;
+        std::string x = "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
+                        "  <Grid Name=\"broken_bonds\" GridType=\"Uniform\">\n";
+        const std::string N = std::to_string(n);
+        x += "   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + N +
+             "\" NodesPerElement=\"1\">\n    <DataItem Dimensions=\"" + N +
+             "\" NumberType=\"Int\" Precision=\"4\" Format=\"HDF\">bonds.h5:/connectivity"
+             "</DataItem>\n   </Topology>\n   <Geometry GeometryType=\"XYZ\">\n    <DataItem "
+             "Dimensions=\"" +
+             N +
+             " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">bonds.h5:/position"
+             "</DataItem>\n   </Geometry>\n";
+        for (const auto& [name, type] : {std::pair{"time", "Float\" Precision=\"8"},
+                                         std::pair{"structure", "Int\" Precision=\"4"},
+                                         std::pair{"block_a", "Int\" Precision=\"4"},
+                                         std::pair{"block_b", "Int\" Precision=\"4"},
+                                         std::pair{"mode", "UChar\" Precision=\"1"}})
+            x += std::string("   <Attribute Name=\"") + name +
+                 "\" AttributeType=\"Scalar\" Center=\"Node\">\n    <DataItem Dimensions=\"" + N +
+                 "\" NumberType=\"" + type + "\" Format=\"HDF\">bonds.h5:/" + name +
+                 "</DataItem>\n   </Attribute>\n";
+        x += "  </Grid>\n </Domain>\n</Xdmf>\n";
+        write_file_atomic(sim.out_dir() / "bonds.xdmf", x);
+    }
+
+    Simulation* sim_ = nullptr;
+    BlockSystem* sys_ = nullptr;
+    double dp_ = 0, cfl_ = 0.2, stiffness_factor_ = 1;
+    BondParams p_;
+    bool literal_ = false, to_foundation_ = false, first_logged_ = false;
+    std::vector<std::string> names_;
+    std::string names_where_;
+    std::vector<char> bonded_; ///< per structure
+    std::vector<Bond> bonds_;
+    std::vector<BondState> state_;
+    std::vector<BondForce> eval_; ///< this half-step's force per bond
+    std::vector<Vec3d> mid_;
+    std::vector<double> limits_;
+    std::vector<std::uint32_t> by_body_begin_;
+    std::vector<std::int64_t> by_body_; ///< +(bond + 1) for end a, -(bond + 1) for end b
+    std::vector<Vec3d> force_, torque_;
+    DtLimit* limit_ = nullptr;
+    CsvWriter csv_;
+    std::size_t written_broken_ = 0;
+};
+
+} // namespace
+
+void register_module_bonds(Registry& r) {
+    r.add("bonds", [] { return std::make_unique<BondsModule>(); });
+}
+
+} // namespace sabo

@@ -1,0 +1,249 @@
+"""Bonded blocks without fluid (PHYSICS.md §5): break loads in tension, shear and shear under
+compression against N_b dp^2 times the strength; alpha = 0 against unbonded blocks; a
+cantilever column whose first-break load grows with alpha; a standing column; the elastic
+stiffness of a bonded bar; a stiff linear bond held stable by the bond time-step limit; the
+literal mode. Cases are written here (no fluid box, sph.c0 given)."""
+import math
+import os
+
+import h5py
+import numpy as np
+
+from common import Checks, out_dir, run, run_json, series
+
+c = Checks()
+DP = 0.02
+G = 9.81
+E, NU = 1e8, 0.3
+# Hertz constant of the bond (the contact's): k_n = 4/3 E* sqrt(dp/4), E* = E / (2 (1 - nu^2)).
+KN = 4 / 3 * (E / (2 * (1 - NU ** 2))) * math.sqrt(DP / 4)
+AREA = DP * DP
+SIGMA_T0, C0 = 1e5, 5e4
+NB = 25  # bonds across a 0.1 x 0.1 m face at dp = 0.02
+
+
+def bond_case(name, structures, loads="", bonds="", gravity=(0.0, 0.0, 0.0), end=0.3,
+              sample=0.001, floor=None, dp=DP, modules=("sph", "boundary", "symplectic", "blocks",
+                                                  "bonds", "cfl"), material=None, check=True):
+    d = out_dir("bonds_" + name)
+    os.makedirs(d, exist_ok=True)
+    text = f'''[case]
+name = "{name}"
+end_time = {end}
+output_interval = {end / 2}
+sample_interval = {sample}
+modules = [{", ".join('"' + m + '"' for m in modules)}]
+[domain]
+min = [-0.3, -0.3, -0.6]
+max = [1.0, 0.4, 0.7]
+[sph]
+dp = {dp}
+c0 = 20.0
+gravity = [{gravity[0]!r}, {gravity[1]!r}, {gravity[2]!r}]
+'''
+    if floor:  # (x0, x1, y0, y1) of a floor at z = 0
+        text += f'''[boundary]
+layers = 2
+[[boundary.tank]]
+min = [{floor[0]}, {floor[2]}, 0.0]
+max = [{floor[1]}, {floor[3]}, 0.5]
+walls = ["z-"]
+'''
+    if "bonds" in modules:
+        text += f"[bonds]\nsigma_t0 = {SIGMA_T0}\nc0 = {C0}\n" + bonds
+    for s in structures:
+        text += "[[structure]]\n" + (material or f"density = 2400.0\nE = {E}\nnu = {NU}\n") + s + "\n"
+    text += loads
+    path = os.path.join(d, "case.toml")
+    with open(path, "w") as f:
+        f.write(text)
+    p = run(["run", path, "--out", d, "--quiet"], check=check)
+    return d if check else (d, p)
+
+
+def load(block, rate=(0, 0, 0), force=(0, 0, 0), point=None, start=0.0, structure="s"):
+    t = (f'[[load]]\nstructure = "{structure}"\nblock = [{block[0]}, {block[1]}, {block[2]}]\n'
+         f"rate = [{rate[0]!r}, {rate[1]!r}, {rate[2]!r}]\nforce = [{force[0]!r}, {force[1]!r}, "
+         f"{force[2]!r}]\nstart = {start}\n")
+    if point:
+        t += f"point = [{point[0]!r}, {point[1]!r}, {point[2]!r}]\n"
+    return t
+
+
+def block(d, b):
+    s = series(os.path.join(d, "blocks.csv"))
+    idx = [i for i, x in enumerate(s["block"]) if x == b]
+    return {k: np.array([v[i] for i in idx]) for k, v in s.items()}
+
+
+PAIR = 'name = "s"\nmin = [0.0, 0.0, 0.0]\nmax = [0.2, 0.1, 0.1]\nsplit = [2, 1, 1]\nfriction = 0.0\n'
+FACE = (0.1, 0.05, 0.05)  # centre of the interface between the two blocks
+FLOOR = (-0.1, 0.7, -0.04, 0.14)
+
+# --- Pull-apart: opposite ramps on the two blocks; all 25 bonds break together at
+# N_b alpha sigma_t0 dp^2 -------------------------------------------------------------------
+for alpha in (0.4, 1.0):
+    expect = NB * alpha * SIGMA_T0 * AREA
+    rate = 5000.0
+    d = bond_case(f"pull_{alpha}", [PAIR], load((0, 0, 0), (-rate, 0, 0)) + load((1, 0, 0), (rate, 0, 0)),
+                  f"alpha = {alpha}\n", end=1.1 * expect / rate)
+    m = run_json(d)["metrics"]
+    got = rate * m["first_break_time"]
+    nb = m["bonds"]["s"]["bonds"]
+    c.check(nb == NB and m["broken_bonds"] == NB,
+            f"pull alpha {alpha}: {nb} bonds across the face, {m['broken_bonds']} broken")
+    # 2 %: the issue's band; the ramp is slow against the bonds' vibration (about 60 periods to
+    # the break), so the quasi-static load differs from the bonds' force by ~0.3 %.
+    c.check(abs(got / expect - 1) < 0.02,
+            f"pull alpha {alpha}: break load {got:.1f} N vs N_b alpha sigma_t0 dp^2 = {expect:.1f} N "
+            f"({100 * (got / expect - 1):+.2f} %, within 2 %)")
+    with h5py.File(os.path.join(d, "bonds.h5")) as f:
+        ok = (f["time"].shape == (NB,) and f["position"].shape == (NB, 3) and
+              np.all(f["mode"][:] == 1) and np.allclose(f["position"][:, 0], 0.1, atol=0.01 * DP))
+    c.check(ok, f"pull alpha {alpha}: bonds.h5 lists {NB} tension breaks on the face x = 0.1 m")
+
+# --- Pure shear: opposite ramps across the face, applied on it (no moment); brittle
+# (u_ult = 1e-4 dp) so the break follows the yield at once ----------------------------------
+for alpha, rate in ((0.4, 1000.0), (1.0, 2500.0)):
+    expect = NB * alpha * C0 * AREA
+    d = bond_case(f"shear_{alpha}", [PAIR],
+                  load((0, 0, 0), (0, 0, -rate), point=FACE) + load((1, 0, 0), (0, 0, rate), point=FACE),
+                  f"alpha = {alpha}\nu_ult = {1e-4 * DP}\n", end=1.1 * expect / rate)
+    m = run_json(d)["metrics"]
+    got = rate * m["first_break_time"]
+    with h5py.File(os.path.join(d, "bonds.h5")) as f:
+        modes = set(f["mode"][:].tolist())
+    # 2 %: slipping through u_ult under the growing excess load takes ~2 ms, in which the load
+    # grows by ~0.6 %.
+    c.check(abs(got / expect - 1) < 0.02 and modes == {2},
+            f"shear alpha {alpha}: break load {got:.1f} N vs N_b alpha c0 dp^2 = {expect:.1f} N "
+            f"({100 * (got / expect - 1):+.2f} %, within 2 %), break modes {sorted(modes)} (2 = shear)")
+
+# --- Shear under compression sigma_N: N_b dp^2 (alpha c0 + sigma_N tan phi_b). A block bonded
+# to the floor (the foundation does not turn, so no couple can turn the sheared pair over),
+# pressed down through its centre and pushed sideways at its base (no moment on the interface)
+alpha, phi, N = 0.4, 30.0, 500.0
+sigma_n = N / (NB * AREA)
+expect = NB * AREA * (alpha * C0 + sigma_n * math.tan(math.radians(phi)))
+rate, start = 2500.0, 0.05
+d = bond_case("shear_compressed",
+              ['name = "s"\nmin = [0.0, 0.0, 0.0]\nmax = [0.1, 0.1, 0.1]\nfriction = 0.0\n'],
+              load((0, 0, 0), force=(0, 0, -N)) +
+              load((0, 0, 0), (rate, 0, 0), point=(0.05, 0.05, 0.0), start=start),
+              f"alpha = {alpha}\nphi_b_deg = {phi}\nu_ult = {1e-4 * DP}\nto_foundation = true\n",
+              end=start + 1.1 * expect / rate, floor=FLOOR)
+m = run_json(d)["metrics"]
+got = rate * (m["first_break_time"] - start)
+nb = m["bonds"]["s"]["bonds"]
+c.check(nb == NB and abs(got / expect - 1) < 0.02,
+        f"shear under sigma_N = {sigma_n:.3g} Pa ({nb} bonds to the floor): break load {got:.1f} N vs "
+        f"N_b dp^2 (alpha c0 + sigma_N tan phi_b) = {expect:.1f} N ({100 * (got / expect - 1):+.2f} %, "
+        "within 2 %)")
+
+# --- alpha = 0 moves exactly as unbonded blocks: a three-block column on the floor, pushed
+# sideways at the top until it slides and tips ------------------------------------------------
+COLUMN = 'name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.2, 0.1, 0.3]\nsplit = [1, 1, 3]\n'
+push = load((0, 0, 2), force=(40.0, 0, 0))
+d0 = bond_case("alpha0", [COLUMN], push, "alpha = 0.0\n", gravity=(0, 0, -G), end=0.15, floor=FLOOR)
+d1 = bond_case("unbonded", [COLUMN], push, gravity=(0, 0, -G), end=0.15, floor=FLOOR,
+               modules=("sph", "boundary", "symplectic", "blocks", "cfl"))
+a, b = series(os.path.join(d0, "blocks.csv")), series(os.path.join(d1, "blocks.csv"))
+same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+moved = max(run_json(d1)["metrics"]["max_block_displacement"], 0)
+c.check(same and moved > DP,
+        f"alpha 0: blocks.csv identical to the unbonded run ({len(a['time_s'])} rows; the top block "
+        f"moves {moved / DP:.1f} dp)")
+
+# --- Cantilever: a four-block column bonded to the floor, a growing push on the top block; the
+# first break is at the foundation and its load grows with alpha ------------------------------
+CANT = 'name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.2, 0.1, 0.4]\nsplit = [1, 1, 4]\n'
+loads_at_break = []
+for alpha in (0.4, 0.7, 1.0):
+    d = bond_case(f"cantilever_{alpha}", [CANT], load((0, 0, 3), (200.0, 0, 0)),
+                  f"alpha = {alpha}\nto_foundation = true\n", gravity=(0, 0, -G), end=0.45, floor=FLOOR)
+    m = run_json(d)["metrics"]
+    with h5py.File(os.path.join(d, "bonds.h5")) as f:
+        first_b = int(f["block_b"][0]) if f["block_b"].shape[0] else None
+    t = m.get("first_break_time")
+    loads_at_break.append(200.0 * t if t is not None else math.inf)
+    c.check(t is not None and first_b == -1,
+            f"cantilever alpha {alpha}: first break at {loads_at_break[-1]:.1f} N lateral load, at the "
+            f"foundation (block_b {first_b})")
+c.check(all(x < y for x, y in zip(loads_at_break, loads_at_break[1:])),
+        "cantilever: load at first break grows with alpha (" +
+        ", ".join(f"{x:.1f}" for x in loads_at_break) + " N for alpha 0.4, 0.7, 1.0)")
+
+# --- A column of three bonded 0.15 m blocks of concrete (E = 8e9) stands for 1 s (dp = 0.05) ----
+for alpha in (0.4, 1.0):
+    dp = 0.05
+    d = bond_case(f"stand_{alpha}",
+                  ['name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.25, 0.15, 0.45]\nsplit = [1, 1, 3]\n'],
+                  "", f"alpha = {alpha}\nto_foundation = true\n", gravity=(0, 0, -G), end=1.0,
+                  sample=0.01, floor=(0.0, 0.35, -0.05, 0.2), dp=dp,
+                  material="density = 2400.0\nE = 8e9\nnu = 0.35\n")
+    m = run_json(d)["metrics"]
+    disp = max(v["max_displacement"] for v in m["blocks"].values())
+    c.check(m["broken_bonds"] == 0 and disp < 1e-3 * dp,
+            f"column of 3 (alpha {alpha}) stands 1 s: {m['broken_bonds']} broken bonds, max displacement "
+            f"{disp / dp:.2e} dp (< 1e-3 dp)")
+
+# --- Elastic stiffness: a bar of four blocks pulled at its ends by +-P (20 % of the break load)
+# stretches by 3 u, u = (P / (N_b alpha k_n))^(2/3) (hertz) or P / (N_b alpha K_n) (linear) ----
+BAR = 'name = "s"\nmin = [0.0, 0.0, 0.0]\nmax = [0.4, 0.1, 0.1]\nsplit = [4, 1, 1]\n'
+for law, alpha in (("hertz", 1.0), ("hertz", 0.4), ("linear", 1.0)):
+    P = 0.2 * NB * alpha * SIGMA_T0 * AREA
+    if law == "hertz":
+        u = (P / (NB * alpha * KN)) ** (2 / 3)
+    else:
+        u = P / (NB * alpha * 1.0 * E * DP)  # K_n = stiffness_factor E dp
+    d = bond_case(f"bar_{law}_{alpha}", [BAR], load((0, 0, 0), force=(-P, 0, 0)) + load((3, 0, 0), force=(P, 0, 0)),
+                  f'alpha = {alpha}\nlaw = "{law}"\n', end=0.2)
+    b0, b3 = block(d, 0), block(d, 3)
+    late = b0["time_s"] >= 0.15
+    stretch = np.mean((b3["x_m"] - b0["x_m"])[late]) - 0.3
+    # 5 %: the issue's band; the ringing of the load step has decayed (damping 0.1 of critical)
+    # to well below 1e-3 of the stretch by 0.15 s.
+    c.check(abs(stretch / (3 * u) - 1) < 0.05,
+            f"bar ({law}, alpha {alpha}) under {P:.0f} N: stretch {stretch:.4e} m vs 3 u = {3 * u:.4e} m "
+            f"({100 * (stretch / (3 * u) - 1):+.2f} %, within 5 %)")
+
+# --- A stiff linear bond (K_n = 1000 E dp) is held stable by the bond limit ---------------------
+P = 200.0
+d = bond_case("stiff", [BAR], load((0, 0, 0), force=(-P, 0, 0)) + load((3, 0, 0), force=(P, 0, 0)),
+              'law = "linear"\nstiffness_factor = 1000.0\n', end=0.002, sample=0.00002)
+j = run_json(d)
+b0, b3 = block(d, 0), block(d, 3)
+u = P / (NB * 1000 * E * DP)
+stretch = b3["x_m"] - b0["x_m"] - 0.3
+mstar = 2400 * 1e-3 / 2 / NB
+dt_expect = math.pi * math.sqrt(mstar / (1000 * E * DP)) / 40
+dt = j["metrics"]["time_step"]["min_dt"]
+# A load step on an undamped spring overshoots to twice the static stretch; with damping 0.1 of
+# critical less. An unstable step would grow without bound within a few of the ~45 periods.
+c.check(j["status"] == "completed" and j["metrics"]["time_step"]["limited_by"]["bond"] > 0 and
+        abs(dt / dt_expect - 1) < 1e-6 and np.all(np.isfinite(stretch)) and
+        np.max(np.abs(stretch)) < 2 * 3 * u,
+        f"stiff bond (K_n = 1000 E dp): dt {dt:.4e} s set by the bond = pi sqrt(m*/K_n) / 40 = "
+        f"{dt_expect:.4e} s over {j['steps']} steps; the stretch stays within "
+        f"{np.max(np.abs(stretch)) / (3 * u):.2f} x the static one (< 2)")
+
+# --- Literal mode: F = F_fb + (1 - alpha) F_pb, no bond. At alpha = 0.5 the top block of a
+# two-block stack settles by the halved contact; at alpha = 1 it falls through ----------------
+STACK = 'name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.2, 0.1, 0.2]\nsplit = [1, 1, 2]\n'
+d = bond_case("literal_half", [STACK], "", 'mode = "literal"\nalpha = 0.5\n', gravity=(0, 0, -G),
+              end=0.3, floor=FLOOR)
+b0, b1 = block(d, 0), block(d, 1)
+W = 2400 * 1e-3 * G
+delta = (W / (NB * 0.5 * KN)) ** (2 / 3)
+gap = 0.1 - (b1["z_m"][-1] - b0["z_m"][-1])
+# 2 %: the stack has settled (contact damping) to ~1e-4 of the overlap by 0.3 s.
+c.check(abs(gap / delta - 1) < 0.02,
+        f"literal alpha 0.5: the top block sinks {gap:.4e} m into the lower one vs (W / (N 0.5 k_n))^(2/3) "
+        f"= {delta:.4e} m (within 2 %)")
+d = bond_case("literal_one", [STACK], "", 'mode = "literal"\nalpha = 1.0\n', gravity=(0, 0, -G),
+              end=0.15, floor=FLOOR)
+b0, b1 = block(d, 0), block(d, 1)
+c.check(b1["z_m"][-1] - b0["z_m"][-1] < 0.05,
+        f"literal alpha 1: no force between the blocks, the top one falls into the lower one "
+        f"(centres {b1['z_m'][-1] - b0['z_m'][-1]:.3f} m apart, were 0.1)")
+c.done()
