@@ -66,8 +66,7 @@ struct Candidate {
     std::uint64_t partner_id;
     int body; ///< partner's block, -1 for a wall
     ContactGeometry g;
-    Vec3d v;  ///< v_k - v_l
-    Vec3d dx; ///< x_k - x_l (l's image next to k)
+    Vec3d v; ///< v_k - v_l
 };
 
 /// Tangential spring of one contact pair, kept between steps.
@@ -352,7 +351,6 @@ public:
         cand_.assign(std::size_t(nslots_) * kMaxContacts, Candidate{});
         ncand_.assign(nslots_, 0);
         contact_force_.assign(nslots_, Vec3d::Zero());
-        contact_torque_.assign(nslots_, Vec3d::Zero());
         wall_contact_.assign(nslots_, Vec3d::Zero());
         slot_limit_.assign(nslots_, DtLimit{});
         neff_.assign(sys_->bodies.size() * (sys_->bodies.size() + 1), 0.0);
@@ -666,7 +664,6 @@ private:
             const Vec3d vk = a.V + a.omega.cross(arm[k]);
             Candidate cd;
             cd.partner_id = id[l];
-            cd.dx = dx;
             if (kind[l] == kWall) {
                 cd.body = -1;
                 cd.g = wall_contact(dx, normal[l].cast<double>(), m.dp_);
@@ -743,7 +740,7 @@ private:
                 const Index i = index_[s];
                 const int A = bid[i];
                 const Body& a = sys_->bodies[A];
-                Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero(), tq = Vec3d::Zero();
+                Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero();
                 DtLimit lim;
                 Spring* keep = &springs_[std::size_t(s) * kMaxContacts];
                 Spring old[kMaxContacts];
@@ -788,10 +785,6 @@ private:
                     if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure)
                         fc *= sys_->same_structure_contact_scale;
                     f += fc;
-                    // Both sides take the force at the midpoint of the two particles (as if
-                    // applied there: the moment about k of -dx/2 x f), so the pair's equal and
-                    // opposite forces share one line of action and keep the angular momentum.
-                    tq += (-0.5 * cd.dx).cross(fc);
                     if (cd.body < 0)
                         fw += fc;
                     if (corr)
@@ -803,7 +796,6 @@ private:
                 if (corr)
                     nsprings_[s] = nkeep; // the springs of the step are committed here only
                 contact_force_[s] = f;
-                contact_torque_[s] = tq;
                 wall_contact_[s] = fw;
                 slot_limit_[s] = lim;
             }
@@ -839,7 +831,7 @@ private:
                 const Vec3d fl = ff[i].cast<double>();
                 const Vec3d f = fl + contact_force_[s];
                 F += f;
-                T += arm[i].cross(f) + contact_torque_[s];
+                T += arm[i].cross(f);
                 Ff += fl;
                 Fw += wall_contact_[s];
             }
@@ -1015,7 +1007,7 @@ private:
     std::vector<int> ncand_;
     std::vector<Spring> springs_;
     std::vector<int> nsprings_;
-    std::vector<Vec3d> contact_force_, contact_torque_, wall_contact_;
+    std::vector<Vec3d> contact_force_, wall_contact_;
     std::vector<DtLimit> slot_limit_;
     std::vector<double> neff_;
     std::vector<Eigen::Matrix3d> frames_;
