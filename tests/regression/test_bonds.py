@@ -6,10 +6,13 @@ literal mode. Cases are written here (no fluid box, sph.c0 given)."""
 import math
 import os
 
+import json
+import re
+
 import h5py
 import numpy as np
 
-from common import Checks, out_dir, run, run_json, series
+from common import Checks, case, out_dir, run, run_json, series
 
 c = Checks()
 DP = 0.02
@@ -246,4 +249,40 @@ b0, b1 = block(d, 0), block(d, 1)
 c.check(b1["z_m"][-1] - b0["z_m"][-1] < 0.05,
         f"literal alpha 1: no force between the blocks, the top one falls into the lower one "
         f"(centres {b1['z_m'][-1] - b0['z_m'][-1]:.3f} m apart, were 0.1)")
+
+# --- The bond node reads only block state: no path joins it to the fluid's pair forces, and in
+# a trace it runs beside fluid work on the other thread ----------------------------------------
+g = run(["graph", case("bonded_column")]).stdout
+for phase in g.split("corrector:"):
+    preds = {}
+    for line in phase.splitlines():
+        m_ = re.match(r"\s+(\S+)\s+after: (.*)", line)
+        if m_:
+            preds[m_.group(1)] = re.findall(r"([\w.]+) \[", m_.group(2))
+
+    def ancestors(n, seen=None):
+        seen = set() if seen is None else seen
+        for p in preds.get(n, []):
+            if p not in seen:
+                seen.add(p)
+                ancestors(p, seen)
+        return seen
+    name = "corrector" if "sph.eos" in preds else "predictor"
+    free = ("bonds.forces" in preds and "sph.forces" not in ancestors("bonds.forces") and
+            "bonds.forces" not in ancestors("sph.forces") and not preds["bonds.forces"])
+    c.check(free, f"sabo graph ({name}): bonds.forces follows only the start node and shares no "
+            "path with sph.forces")
+d = out_dir("bonds_trace")
+trace = os.path.join(d, "trace.json")
+run(["run", case("bonded_column"), "--out", d, "--quiet", "--steps", "20", "--threads", "2",
+     "--trace", trace])
+ev = json.load(open(trace))["traceEvents"]
+b = [e for e in ev if e["name"] == "bonds.forces"]
+fluid = [e for e in ev if e["name"] in ("cells.bin", "sph.eos", "sph.forces", "blocks.fluid")]
+overlaps = sum(1 for x in b if any(x["tid"] != y["tid"] and x["ts"] < y["ts"] + y["dur"] and
+                                   y["ts"] < x["ts"] + x["dur"] for y in fluid))
+# bonds.forces is ready when a half-step starts and takes ~20 us here, so it runs on the second
+# thread while the first bins the cells (measured: 58 of 60 half-steps); one overlap shows it.
+c.check(overlaps >= 1, f"trace: bonds.forces runs beside fluid nodes on the other thread in "
+        f"{overlaps} of {len(b)} half-steps")
 c.done()

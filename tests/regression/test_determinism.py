@@ -1,8 +1,11 @@
 """Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1 and 2 threads,
 and with the graph and the staged executor; so does the debris column with the hbp module
 (pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms), and a rigid
-block in water (fluid force, contacts with the floor, with and without an HBP fluid). The
-blocks' own series (blocks.csv) must match too."""
+block in water (fluid force, contacts with the floor, with and without an HBP fluid), bonded
+blocks without fluid through their first breaks (the cantilever) and with water striking them.
+The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
+import os
+
 import h5py
 import numpy as np
 
@@ -30,6 +33,13 @@ blocks_hbp = blocks_base + ["--steps", "100", "--set",
                        'case.modules=["sph","boundary","hbp","symplectic","blocks","cfl"]',
                        "--set", "fluid.rheology.model=hbp", "--set", "fluid.rheology.K=0.01",
                        "--set", "fluid.rheology.tau_y=5.0", "--set", "fluid.rheology.m=10.0"]
+# Bonds: the cantilever column to past its first breaks at about 0.21 s (6,000 steps of a few
+# hundred particles); the bonded column moved next to the water so the surge strikes it within
+# the 300 steps.
+bonds = ["run", case("bonded_column", "cantilever.toml"), "--quiet"]
+bonds_fluid = ["run", case("bonded_column"), "--quiet", "--steps", "300",
+               "--set", "case.output_interval=0.005",
+               "--set", "structure[0].min=[0.34,0.1,0.0]", "--set", "structure[0].max=[0.44,0.2,0.3]"]
 runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
@@ -41,7 +51,12 @@ for label, args, extra in (
         ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
         ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
         ("blkh_t1_graph", blocks_hbp, ["--threads", "1"]),
-        ("blkh_t2_graph", blocks_hbp, ["--threads", "2"])):
+        ("blkh_t2_graph", blocks_hbp, ["--threads", "2"]),
+        ("bnd_t1_graph", bonds, ["--threads", "1"]), ("bnd_t2_graph", bonds, ["--threads", "2"]),
+        ("bnd_t2_staged", bonds, ["--threads", "2", "--executor", "staged"]),
+        ("bndf_t1_graph", bonds_fluid, ["--threads", "1"]),
+        ("bndf_t2_graph", bonds_fluid, ["--threads", "2"]),
+        ("bndf_t2_staged", bonds_fluid, ["--threads", "2", "--executor", "staged"])):
     d = out_dir("determinism_" + label)
     run(args + ["--out", d] + extra)
     runs[label] = d
@@ -57,7 +72,9 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                      ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
                      ("hbps_t1_graph", ("hbps_t2_graph",)),
                      ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged")),
-                     ("blkh_t1_graph", ("blkh_t2_graph",))):
+                     ("blkh_t1_graph", ("blkh_t2_graph",)),
+                     ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),
+                     ("bndf_t1_graph", ("bndf_t2_graph", "bndf_t2_staged"))):
     n = len(glob.glob(runs[base] + "/particles_*.h5"))
     c.check(n >= 3, f"{base}: {n} snapshots to compare")
     for other in others:
@@ -69,7 +86,13 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                 a[x].dtype == b[x].dtype and np.array_equal(a[x].view(np.uint8), b[x].view(np.uint8))
                 for x in a)
         c.check(same, f"{base} and {other}: all {n} snapshots bitwise identical")
-        if base.startswith("blk"):
-            with open(runs[base] + "/blocks.csv") as fa, open(runs[other] + "/blocks.csv") as fb:
-                c.check(fa.read() == fb.read(), f"{base} and {other}: blocks.csv identical")
+        for series in ("blocks.csv", "bonds.csv"):
+            if os.path.exists(runs[base] + "/" + series):
+                with open(runs[base] + "/" + series) as fa, open(runs[other] + "/" + series) as fb:
+                    c.check(fa.read() == fb.read(), f"{base} and {other}: {series} identical")
+        if os.path.exists(runs[base] + "/bonds.h5"):
+            with h5py.File(runs[base] + "/bonds.h5") as fa, h5py.File(runs[other] + "/bonds.h5") as fb:
+                nbroken = fa["time"].shape[0]
+                c.check(fa.keys() == fb.keys() and all(np.array_equal(fa[k][:], fb[k][:]) for k in fa),
+                        f"{base} and {other}: bonds.h5 identical ({nbroken} broken bonds)")
 c.done()
