@@ -106,8 +106,16 @@ public:
             s.fail("damping", "must be >= 0 (fraction of critical damping)");
         p_.area = dp_ * dp_;
         to_foundation_ = s.boolean("to_foundation", false);
-        names_ = s.strings("structures", {});
-        names_where_ = s.where("structures");
+        // Which structures are bonded (all by default); blocks has read them (a dependency).
+        const auto names = s.strings("structures", {});
+        bonded_.assign(sys_->structures.size(), names.empty());
+        for (const auto& n : names) {
+            const int k = sys_->find(n);
+            if (k < 0)
+                throw Error(s.where("structures") + ": bonds.structures names '" + n +
+                            "', which is no [[structure]]");
+            bonded_[k] = true;
+        }
         if (literal_) {
             // No bonds: the contact between blocks of one structure carries 1 - alpha.
             sys_->same_structure_contact_scale = 1 - p_.alpha;
@@ -136,14 +144,6 @@ public:
                       "carry 1 - alpha = {}",
                       1 - p_.alpha);
             return;
-        }
-        bonded_.assign(sys_->structures.size(), names_.empty());
-        for (const auto& n : names_) {
-            const int s = sys_->find(n);
-            if (s < 0)
-                throw Error(names_where_ + ": bonds.structures names '" + n +
-                            "', which is no [[structure]]");
-            bonded_[s] = true;
         }
         create_bonds(sim);
         state_.assign(bonds_.size(), BondState{});
@@ -578,8 +578,6 @@ private:
     double dp_ = 0, cfl_ = 0.2, stiffness_factor_ = 1;
     BondParams p_;
     bool literal_ = false, to_foundation_ = false, first_logged_ = false;
-    std::vector<std::string> names_;
-    std::string names_where_;
     std::vector<char> bonded_; ///< per structure
     std::vector<Bond> bonds_;
     std::vector<BondState> state_;

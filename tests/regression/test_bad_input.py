@@ -53,4 +53,19 @@ attempt("structures_overlap", blk + blk[blk.index("[[structure]]"):blk.index("[[
         r"structures_overlap\.toml: structure '(float|other)' overlaps structure '(float|other)'")
 attempt("structure_split", blk.replace("nu = 0.3", "nu = 0.3\nsplit = [20, 1, 1]"),
         r"structure_split\.toml: structure 'float' is 10 particles along x, fewer than its split 20")
+# Loads and bonds: a load on a structure that does not exist or a block outside the split grid,
+# bonds without the blocks module, alpha out of range, a missing strength.
+bc = open(case("bonded_column")).read()
+attempt("load_structure", bc + '[[load]]\nstructure = "pier"\nforce = [1.0, 0.0, 0.0]\n',
+        r"load_structure\.toml:\d+: key 'load\[0\]\.structure' no \[\[structure\]\] is named 'pier'")
+attempt("load_block", bc + '[[load]]\nstructure = "column"\nblock = [0, 0, 3]\nforce = [1.0, 0.0, 0.0]\n',
+        r"load_block\.toml:\d+: key 'load\[0\]\.block' must be 3 integers")
+attempt("bonds_no_blocks", bc.replace('"blocks", "bonds"', '"bonds"'),
+        r"bonds_no_blocks\.toml:\d+: key 'case\.modules' module 'bonds' needs module 'blocks'")
+attempt("bonds_alpha", bc.replace("alpha = 0.4", "alpha = 1.5"),
+        r"bonds_alpha\.toml:\d+: key 'bonds\.alpha' must be in \[0, 1\]")
+attempt("bonds_no_strength", bc.replace("sigma_t0 = 5e3\n", ""),
+        r"bonds_no_strength\.toml:\d+: key 'bonds\.sigma_t0' ")
+attempt("bonds_structures", bc.replace("to_foundation = true", 'to_foundation = true\nstructures = ["pier"]'),
+        r"bonds_structures\.toml:\d+: bonds\.structures names 'pier', which is no \[\[structure\]\]")
 c.done()
