@@ -4,11 +4,15 @@
 //
 // A pair kernel is a small struct:
 //   struct K { struct Acc {...};
-//              bool active(Index i) const;                       // skip i entirely?
-//              bool fluid_only(Index i) const;                   // fluid neighbours only?
+//              bool active(Index i) const;     // skip i entirely?
+//              bool fluid_only(Index i) const; // fluid neighbours only?
 //              void begin(Index i, Acc&) const;
-//              void pair(Index i, Index j, const Vec3d& dx, double r2, Acc&) const;  // dx = r_i -
-//              r_j void end(Index i, const Acc&) const; };
+//              void pair(Index i, Index j, const Vec3d& dx, double r2, Acc&) const;
+//              void end(Index i, const Acc&) const;
+//              double radius2() const; };      // optional: a shorter reach
+// pair() gets dx = r_i - r_j. A kernel with radius2() sees only neighbours closer than its square
+// root (at most the cell list's radius), and cells beyond it are skipped (a contact search at
+// sqrt(3) dp visits a fraction of the 27 cells sized for the SPH kernel).
 #pragma once
 #include "neighbor/cell_list.hpp"
 
@@ -27,7 +31,9 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
     // Cell boxes are widened by a hair so that rounding in the binning can never hide a neighbour.
     const Vec3d pad = 1e-9 * size;
     const auto order = cl.order();
-    const double r2max = grid.radius() * grid.radius();
+    double r2max = grid.radius() * grid.radius();
+    if constexpr (requires { k.radius2(); })
+        r2max = std::min(r2max, k.radius2());
     auto body = [&](const tbb::blocked_range<std::size_t>& r) {
         struct Adj {
             std::uint32_t b, f, e; // cell's particles [b, e), its fluid ones [b, f)

@@ -654,6 +654,7 @@ private:
         double r2max;
         struct Acc {};
         bool active(Index i) const { return kind[i] == kBlock && m.surface_[slot[i]]; }
+        double radius2() const { return r2max; }
         bool fluid_only(Index) const { return false; }
         void begin(Index i, Acc&) const { m.ncand_[slot[i]] = 0; }
         void pair(Index k, Index l, const Vec3d& dx, double r2, Acc&) const {
