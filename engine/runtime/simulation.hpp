@@ -123,6 +123,12 @@ private:
     RunOptions options_;
     ParticleStore store_;
     Declarations decl_{store_};
+    struct SharedObject {
+        std::type_index type;
+        std::shared_ptr<void> object;
+    };
+    // Before modules_: modules hold pointers into shared objects, so these outlive them.
+    std::map<std::string, SharedObject> shared_;
     Domain domain_;
     CellGrid grid_;
     CellList cells_;
@@ -136,11 +142,6 @@ private:
     std::map<std::string, double> params_;
     std::map<std::string, double> globals_;
     std::map<std::string, DtLimit> dt_limits_;
-    struct SharedObject {
-        std::type_index type;
-        std::shared_ptr<void> object;
-    };
-    std::map<std::string, SharedObject> shared_;
 
     std::string case_name_;
     std::filesystem::path out_dir_;

@@ -41,7 +41,8 @@ struct Body {
     Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
     Vec3d L = Vec3d::Zero(), L_n = Vec3d::Zero();
     Vec3d omega = Vec3d::Zero();
-    // Wrench of the latest half-step (without gravity and loads) and its parts.
+    // Wrench of the latest half-step (without gravity and loads) and its parts: written by
+    // blocks.sum under struct:blocks.wrench, not struct:blocks.bodies (read them through that).
     Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
     Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
     // Maxima over the run.
@@ -77,9 +78,9 @@ struct BlockSystem {
     /// Contact laws between structures s and t (laws[s * n + t]) and of structure s against walls.
     std::vector<ContactLaw> laws, wall_laws;
     std::vector<WrenchSource> wrench_sources;
-    /// Factor on the contact force between two blocks of one structure (1; the bonds module's
-    /// mode "literal" sets 1 - alpha). Set in configure().
-    double same_structure_contact_scale = 1;
+    /// Per structure, a factor on the contact force between two of its blocks (empty: 1; the
+    /// bonds module's mode "literal" sets 1 - alpha for its structures). Set in configure().
+    std::vector<double> same_structure_contact_scale;
 
     const ContactLaw& law(int s, int t) const {
         return laws[std::size_t(s) * structures.size() + std::size_t(t)];

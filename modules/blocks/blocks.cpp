@@ -82,6 +82,8 @@ constexpr int kMaxContacts = 32;
 class BlocksModule final : public Module {
 public:
     std::string name() const override { return "blocks"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "rigid DEM blocks: fluid force, Hertz contacts with friction, per-block sums, "
                "Newton-Euler integration";
@@ -783,8 +785,9 @@ private:
                     const auto cf =
                         contact_force(law, cd.g, cd.v, mstar, xi, corr ? 0.5 * dt : 0, dt);
                     Vec3d fc = cf.f;
-                    if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure)
-                        fc *= sys_->same_structure_contact_scale;
+                    if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure &&
+                        !sys_->same_structure_contact_scale.empty())
+                        fc *= sys_->same_structure_contact_scale[a.structure];
                     f += fc;
                     if (cd.body < 0)
                         fw += fc;

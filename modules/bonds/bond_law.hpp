@@ -91,8 +91,8 @@ struct BondForce {
 };
 
 /// Force of the bond for dx = x_k - x_l, its axis n (unit), rest length d0, relative velocity
-/// v = v_k - v_l, the per-bond reduced mass mstar and the committed plastic offset xi_p (world
-/// axes, across n) and slip up.
+/// v of the two blocks at the bond's midpoint, the per-bond reduced mass mstar and the committed
+/// plastic offset xi_p (world axes, across n) and slip up.
 inline BondForce bond_force(const BondParams& p, const Vec3d& dx, const Vec3d& n, double d0,
                             const Vec3d& v, double mstar, const Vec3d& xi_p, double up) {
     BondForce out;
@@ -102,7 +102,9 @@ inline BondForce bond_force(const BondParams& p, const Vec3d& dx, const Vec3d& n
     const double u = along - d0;
     const Spring1d sn = bond_spring(p.law, p.alpha * p.kn, u);
     out.sigma = -sn.f / p.area;
-    if (u > 0 && out.sigma >= p.alpha * p.sigma_t0) {
+    // sigma_b >= alpha sigma_t0, tested on the undegraded stress (alpha cancels): the bond breaks
+    // at the same opening for any alpha, and at alpha = 0 no round-off opening counts as a break.
+    if (u > 0 && -bond_spring(p.law, p.kn, u).f / p.area >= p.sigma_t0) {
         out.broken = BreakMode::tension;
         return out;
     }

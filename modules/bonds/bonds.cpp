@@ -117,13 +117,15 @@ public:
             bonded_[k] = true;
         }
         if (literal_) {
-            // No bonds: the contact between blocks of one structure carries 1 - alpha.
-            sys_->same_structure_contact_scale = 1 - p_.alpha;
+            // No bonds: the contact between blocks of one (bonded) structure carries 1 - alpha.
+            sys_->same_structure_contact_scale.assign(sys_->structures.size(), 1.0);
+            for (std::size_t k = 0; k < bonded_.size(); ++k)
+                if (bonded_[k])
+                    sys_->same_structure_contact_scale[k] = 1 - p_.alpha;
             return;
         }
         sys_->wrench_sources.push_back({struct_res("bonds.wrench"), &force_, &torque_});
         limit_ = &sim.add_dt_limit("bond");
-        cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
     }
 
     void declare(Declarations& d) override {
@@ -139,6 +141,8 @@ public:
     }
 
     void initialize(Simulation& sim) override {
+        // The CFL factor is published by the cfl module's configure(), whatever the order.
+        cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
         if (literal_) {
             log::info("bonds: mode literal: no bonds; contacts between blocks of one structure "
                       "carry 1 - alpha = {}",
@@ -283,13 +287,14 @@ private:
         const auto slot = st.get<std::int32_t>(st.id("block_slot"));
         CellList cl;
         cl.build(sim.grid(), pos, kind);
-        std::vector<Index> by_slot;
+        const std::size_t nslots = sys_->bodies.empty() ? 0 : sys_->bodies.back().slot_end;
+        std::vector<Index> by_slot(nslots, ~Index(0));
         for (Index i = 0; i < st.size(); ++i)
-            if (kind[i] == kBlock) {
-                if (std::size_t(slot[i]) >= by_slot.size())
-                    by_slot.resize(std::size_t(slot[i]) + 1);
-                by_slot[slot[i]] = i;
-            }
+            if (kind[i] == kBlock)
+                by_slot.at(std::size_t(slot[i])) = i;
+        for (Index i : by_slot)
+            if (i == ~Index(0))
+                throw Error("bonds: a block particle slot has no particle (internal error)");
         const double reach2 = std::pow((1 + 1e-3) * dp_, 2);
         std::map<std::pair<int, int>, int> pair_count;
         for (Index k : by_slot) {
@@ -342,24 +347,20 @@ private:
         }
     }
 
-    /// Position of a bond's two points (l's image next to k) and their velocities.
+    /// Position of a bond's two points (l's image next to k), their midpoint and the
+    /// velocities of the two blocks at that midpoint (where the force acts; their difference
+    /// vanishes for a rigid motion of the pair, so damping does not brake a spinning pair).
     struct Ends {
-        Vec3d xk, xl, vk, vl;
+        Vec3d xk, xl, mid, va, vb;
     };
     Ends ends(const Bond& b) const {
         const Body& A = sys_->bodies[b.a];
         Ends e;
         e.xk = A.point(b.da);
-        e.vk = A.point_velocity(e.xk);
-        if (b.b >= 0) {
-            const Body& B = sys_->bodies[b.b];
-            const Vec3d xl = B.point(b.db);
-            e.vl = B.point_velocity(xl);
-            e.xl = xl + b.shift;
-        } else {
-            e.xl = b.db + b.shift;
-            e.vl = Vec3d::Zero();
-        }
+        e.xl = b.b >= 0 ? Vec3d(sys_->bodies[b.b].point(b.db) + b.shift) : Vec3d(b.db + b.shift);
+        e.mid = 0.5 * (e.xk + e.xl);
+        e.va = A.point_velocity(e.mid);
+        e.vb = b.b >= 0 ? sys_->bodies[b.b].point_velocity(e.mid - b.shift) : Vec3d::Zero();
         return e;
     }
 
@@ -376,14 +377,14 @@ private:
         const BondParams p = params(b);
         const Ends e = ends(b);
         const Vec3d dx = e.xk - e.xl;
-        const Vec3d v = e.vk - e.vl;
+        const Vec3d v = e.va - e.vb;
         // The bond's axis and plastic offset turn with block a (the lower id, whose lattice
         // frame the contact also uses); a foundation bond's stay.
         const Quatd qa = b.b >= 0 ? sys_->bodies[b.a].q : Quatd::Identity();
         const Vec3d n = qa * b.n0;
         const Vec3d xi_p = qa * s.xi_p;
         const BondForce f = bond_force(p, dx, n, b.d0, v, b.mstar, xi_p, s.up);
-        mid_[i] = 0.5 * (e.xk + e.xl);
+        mid_[i] = e.mid;
         limits_[i] = std::numeric_limits<double>::infinity();
         if (f.broken == BreakMode::none) {
             const double along = dx.dot(n);

@@ -21,6 +21,8 @@ struct Shape {
 class BoundaryModule final : public Module {
 public:
     std::string name() const override { return "boundary"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "DBC walls: tanks (open or closed faces) and boxes on the dp lattice, layers "
                "(default 2), "

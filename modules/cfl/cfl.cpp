@@ -2,8 +2,8 @@
 // over both half-steps; a dt below the floor stops the run naming the particle and the limiting
 // term. run.json says how often each term bound.
 #include "module/registry.hpp"
-#include "sph/fields.hpp"
 #include "runtime/simulation.hpp"
+#include "sph/fields.hpp"
 
 #include <tbb/parallel_reduce.h>
 
@@ -27,6 +27,8 @@ struct Limit {
 class CflModule final : public Module {
 public:
     std::string name() const override { return "cfl"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "variable time step: C_CFL min(sqrt(h/|a|), h/(c0 + max|mu|), registered limits)";
     }
@@ -126,13 +128,12 @@ private:
         if (dt < floor_ratio_ * sim_->global("dt_initial")) {
             static const char* kOwn[] = {"force term sqrt(h/|a|)",
                                          "viscous-acoustic term h/(c0 + max|mu|)"};
-            throw Error("unstable run: time step " + std::to_string(dt) +
-                        " s fell below the floor " +
-                        std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
-                        " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
-                        (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
-                        " of particle id " + std::to_string(id) +
-                        " (find it by id in the last snapshot)");
+            throw Error(
+                "unstable run: time step " + std::to_string(dt) + " s fell below the floor " +
+                std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
+                " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
+                (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
+                " of particle id " + std::to_string(id) + " (find it by id in the last snapshot)");
         }
     }
 

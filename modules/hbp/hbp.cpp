@@ -33,6 +33,8 @@ const char* basal_name(Basal b) {
 class HbpModule final : public Module {
 public:
     std::string name() const override { return "hbp"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "Herschel-Bulkley-Papanastasiou viscosity with Mohr-Coulomb yield stress; "
                "Morris or stress-divergence viscous force; basal noslip/freeslip/coulomb";

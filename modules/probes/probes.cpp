@@ -16,8 +16,8 @@ struct Probe {
     Vec3d at = Vec3d::Zero();
     int axis = 0;
     double floor = 0, contact = 0;
-    int component = 0;          // profile: velocity component
-    double from = 0, to = 0;    // profile: binned range on `axis`
+    int component = 0;       // profile: velocity component
+    double from = 0, to = 0; // profile: binned range on `axis`
     int bins = 0;
     double max_value = -std::numeric_limits<double>::infinity();
 };
@@ -25,6 +25,8 @@ struct Probe {
 class ProbesModule final : public Module {
 public:
     std::string name() const override { return "probes"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "gauges: height, pressure, velocity at points; surge front; velocity profile";
     }

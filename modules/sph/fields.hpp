@@ -10,10 +10,8 @@ inline FieldId velocity(Declarations& d) {
     return d.field("velocity", {.type = FieldType::vec3f, .state = true, .output = true});
 }
 inline FieldId rho(Declarations& d) {
-    return d.field("rho", {.type = FieldType::f32,
-                           .state = true,
-                           .output = true,
-                           .output_name = "density"});
+    return d.field(
+        "rho", {.type = FieldType::f32, .state = true, .output = true, .output_name = "density"});
 }
 inline FieldId pressure(Declarations& d) {
     return d.field("pressure", {.type = FieldType::f32, .state = true, .output = true});

@@ -2,8 +2,8 @@
 // density integration for every particle that carries a continuity rate (boundary, block).
 // Fluid particles whose density leaves [rho_min, rho_max] or that leave the domain are excluded.
 #include "module/registry.hpp"
-#include "sph/fields.hpp"
 #include "runtime/simulation.hpp"
+#include "sph/fields.hpp"
 
 #include <tbb/parallel_for.h>
 
@@ -13,6 +13,8 @@ namespace {
 class SymplecticModule final : public Module {
 public:
     std::string name() const override { return "symplectic"; }
+    /// Reads the sph module's parameters (dp, h, ...) in configure().
+    std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
         return "symplectic predictor/corrector for fluid particles and continuity densities; "
                "exclusion checks";

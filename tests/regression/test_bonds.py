@@ -23,10 +23,11 @@ KN = 4 / 3 * (E / (2 * (1 - NU ** 2))) * math.sqrt(DP / 4)
 AREA = DP * DP
 SIGMA_T0, C0 = 1e5, 5e4
 NB = 25  # bonds across a 0.1 x 0.1 m face at dp = 0.02
+DOMAIN = "min = [-0.3, -0.3, -0.6]\nmax = [1.0, 0.4, 0.7]"
 
 
 def bond_case(name, structures, loads="", bonds="", gravity=(0.0, 0.0, 0.0), end=0.3,
-              sample=0.001, floor=None, dp=DP, modules=("sph", "boundary", "symplectic", "blocks",
+              sample=0.001, floor=None, dp=DP, sph="", domain="", modules=("sph", "boundary", "symplectic", "blocks",
                                                   "bonds", "cfl"), material=None, check=True):
     d = out_dir("bonds_" + name)
     os.makedirs(d, exist_ok=True)
@@ -37,13 +38,12 @@ output_interval = {end / 2}
 sample_interval = {sample}
 modules = [{", ".join('"' + m + '"' for m in modules)}]
 [domain]
-min = [-0.3, -0.3, -0.6]
-max = [1.0, 0.4, 0.7]
+{domain or DOMAIN}
 [sph]
 dp = {dp}
 c0 = 20.0
 gravity = [{gravity[0]!r}, {gravity[1]!r}, {gravity[2]!r}]
-'''
+{sph}'''
     if floor:  # (x0, x1, y0, y1) of a floor at z = 0
         text += f'''[boundary]
 layers = 2
@@ -157,6 +157,10 @@ c.check(same and moved > DP,
         f"alpha 0: blocks.csv identical to the unbonded run ({len(a['time_s'])} rows; the top block "
         f"moves {moved / DP:.1f} dp)")
 
+# alpha = 0 at rest: no bond breaks (a round-off opening is no break)
+d = bond_case("alpha0_rest", [PAIR], "", "alpha = 0.0\n", end=0.05)
+c.check(run_json(d)["metrics"]["broken_bonds"] == 0, "alpha 0, pair at rest: no bond breaks")
+
 # --- Cantilever: a four-block column bonded to the floor, a growing push on the top block; the
 # first break is at the foundation and its load grows with alpha ------------------------------
 CANT = 'name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.2, 0.1, 0.4]\nsplit = [1, 1, 4]\n'
@@ -210,25 +214,40 @@ for law, alpha in (("hertz", 1.0), ("hertz", 0.4), ("linear", 1.0)):
             f"bar ({law}, alpha {alpha}) under {P:.0f} N: stretch {stretch:.4e} m vs 3 u = {3 * u:.4e} m "
             f"({100 * (stretch / (3 * u) - 1):+.2f} %, within 5 %)")
 
-# --- A stiff linear bond (K_n = 1000 E dp) is held stable by the bond limit ---------------------
+# --- A stiff linear bond (K_n = 1000 E dp) is held stable by the bond limit, whatever C_CFL ------
 P = 200.0
-d = bond_case("stiff", [BAR], load((0, 0, 0), force=(-P, 0, 0)) + load((3, 0, 0), force=(P, 0, 0)),
-              'law = "linear"\nstiffness_factor = 1000.0\n', end=0.002, sample=0.00002)
-j = run_json(d)
-b0, b3 = block(d, 0), block(d, 3)
-u = P / (NB * 1000 * E * DP)
-stretch = b3["x_m"] - b0["x_m"] - 0.3
-mstar = 2400 * 1e-3 / 2 / NB
-dt_expect = math.pi * math.sqrt(mstar / (1000 * E * DP)) / 40
-dt = j["metrics"]["time_step"]["min_dt"]
-# A load step on an undamped spring overshoots to twice the static stretch; with damping 0.1 of
-# critical less. An unstable step would grow without bound within a few of the ~45 periods.
-c.check(j["status"] == "completed" and j["metrics"]["time_step"]["limited_by"]["bond"] > 0 and
-        abs(dt / dt_expect - 1) < 1e-6 and np.all(np.isfinite(stretch)) and
-        np.max(np.abs(stretch)) < 2 * 3 * u,
-        f"stiff bond (K_n = 1000 E dp): dt {dt:.4e} s set by the bond = pi sqrt(m*/K_n) / 40 = "
-        f"{dt_expect:.4e} s over {j['steps']} steps; the stretch stays within "
-        f"{np.max(np.abs(stretch)) / (3 * u):.2f} x the static one (< 2)")
+for cfl in (0.2, 0.4):
+    d = bond_case(f"stiff_{cfl}", [BAR], load((0, 0, 0), force=(-P, 0, 0)) + load((3, 0, 0), force=(P, 0, 0)),
+                  'law = "linear"\nstiffness_factor = 1000.0\n', end=0.002, sample=0.00002,
+                  sph=f"cfl = {cfl}\n")
+    j = run_json(d)
+    b0, b3 = block(d, 0), block(d, 3)
+    u = P / (NB * 1000 * E * DP)
+    stretch = b3["x_m"] - b0["x_m"] - 0.3
+    mstar = 2400 * 1e-3 / 2 / NB
+    dt_expect = math.pi * math.sqrt(mstar / (1000 * E * DP)) / 40
+    dt = j["metrics"]["time_step"]["min_dt"]
+    # A load step on an undamped spring overshoots to twice the static stretch; with damping 0.1
+    # of critical less. An unstable step would grow without bound within a few of the ~45 periods.
+    c.check(j["status"] == "completed" and j["metrics"]["time_step"]["limited_by"]["bond"] > 0 and
+            abs(dt / dt_expect - 1) < 1e-6 and np.all(np.isfinite(stretch)) and
+            np.max(np.abs(stretch)) < 2 * 3 * u,
+            f"stiff bond (K_n = 1000 E dp, C_CFL {cfl}): dt {dt:.4e} s set by the bond = pi sqrt(m*/K_n) "
+            f"/ 40 = {dt_expect:.4e} s over {j['steps']} steps; the stretch stays within "
+            f"{np.max(np.abs(stretch)) / (3 * u):.2f} x the static one (< 2)")
+
+# --- A structure across a periodic boundary: the two blocks of a 0.1 m wide column split in y
+# are bonded inside and across the boundary (the image), and it stands (settling on the soft
+# floor by ~1e-3 dp; a wrong image would stretch the bonds across the boundary by 0.1 m) --------
+d = bond_case("periodic", ['name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.2, 0.1, 0.1]\nsplit = [1, 2, 1]\n'],
+              "", "to_foundation = true\n", gravity=(0, 0, -G), end=0.05,
+              floor=(0.0, 0.3, 0.0, 0.1),
+              domain="min = [-0.1, 0.0, -0.1]\nmax = [0.4, 0.1, 0.3]\nperiodic = [false, true, false]")
+m = run_json(d)["metrics"]
+c.check(m["bonds"]["s"]["bonds"] == 2 * NB + NB and m["broken_bonds"] == 0 and
+        m["max_block_displacement"] < 0.01 * DP,
+        f"periodic: {m['bonds']['s']['bonds']} bonds (25 inside, 25 across the boundary, 25 to the floor), "
+        f"{m['broken_bonds']} broken, blocks move {m['max_block_displacement'] / DP:.1e} dp")
 
 # --- Literal mode: F = F_fb + (1 - alpha) F_pb, no bond. At alpha = 0.5 the top block of a
 # two-block stack settles by the halved contact; at alpha = 1 it falls through ----------------
@@ -249,6 +268,16 @@ b0, b1 = block(d, 0), block(d, 1)
 c.check(b1["z_m"][-1] - b0["z_m"][-1] < 0.05,
         f"literal alpha 1: no force between the blocks, the top one falls into the lower one "
         f"(centres {b1['z_m'][-1] - b0['z_m'][-1]:.3f} m apart, were 0.1)")
+# Only the structures named in bonds.structures are affected.
+d = bond_case("literal_named", [STACK.replace('"s"', '"a"'),
+                                STACK.replace('"s"', '"b"').replace("0.1, 0.0, 0.0", "0.4, 0.0, 0.0")
+                                .replace("0.2, 0.1, 0.2", "0.5, 0.1, 0.2")], "",
+              'mode = "literal"\nalpha = 1.0\nstructures = ["a"]\n', gravity=(0, 0, -G), end=0.15,
+              floor=FLOOR)
+gaps = [block(d, 2 * k + 1)["z_m"][-1] - block(d, 2 * k)["z_m"][-1] for k in (0, 1)]
+c.check(gaps[0] < 0.05 and abs(gaps[1] - 0.1) < 1e-3,
+        f"literal with structures = [a]: a collapses (centres {gaps[0]:.3f} m apart), b stands "
+        f"({gaps[1]:.4f} m)")
 
 # --- The bond node reads only block state: no path joins it to the fluid's pair forces, and in
 # a trace it runs beside fluid work on the other thread ----------------------------------------

@@ -93,6 +93,8 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
         if os.path.exists(runs[base] + "/bonds.h5"):
             with h5py.File(runs[base] + "/bonds.h5") as fa, h5py.File(runs[other] + "/bonds.h5") as fb:
                 nbroken = fa["time"].shape[0]
-                c.check(fa.keys() == fb.keys() and all(np.array_equal(fa[k][:], fb[k][:]) for k in fa),
+                # The cantilever must pass through its breaks for the comparison to cover them.
+                c.check(fa.keys() == fb.keys() and all(np.array_equal(fa[k][:], fb[k][:]) for k in fa)
+                        and (nbroken > 0 or not base.startswith("bnd_")),
                         f"{base} and {other}: bonds.h5 identical ({nbroken} broken bonds)")
 c.done()

@@ -136,3 +136,30 @@ TEST_CASE("bond time: pi sqrt(m*/K), K at least the Hertz bond's stiffness at it
     CHECK(bond_time(h, -4 * ub, 0, kM) == doctest::Approx(M_PI * std::sqrt(kM / (2 * k_break))));
     CHECK(std::isinf(bond_time(params(BondLaw::hertz, 0.0), -1e-4, 0, kM)));
 }
+
+TEST_CASE("alpha = 0: an opening breaks the bond at the same opening as any alpha, not before") {
+    for (double alpha : {0.0, 0.4, 1.0}) {
+        const BondParams p = params(BondLaw::hertz, alpha);
+        const double ub = bond_spring_inverse(BondLaw::hertz, p.kn, p.sigma_t0 * p.area);
+        auto at = [&](double u) {
+            return bond_force(p, (kD0 + u) * kN, kN, kD0, Vec3d::Zero(), kM, Vec3d::Zero(), 0);
+        };
+        CHECK(at(1e-15).broken == BreakMode::none); // round-off opening
+        CHECK(at(ub * (1 - 1e-9)).broken == BreakMode::none);
+        CHECK(at(ub * (1 + 1e-9)).broken == BreakMode::tension);
+    }
+}
+
+TEST_CASE("the bond law is objective: a turned bond gives the turned force and plastic offset") {
+    const BondParams p = params(BondLaw::hertz, 0.7);
+    const Eigen::Quaterniond q(Eigen::AngleAxisd(0.83, Vec3d(0.3, -0.5, 0.8).normalized()));
+    const Eigen::Matrix3d R = q.toRotationMatrix();
+    // Compressed, sheared beyond the cap along y and z, moving, with a prior plastic offset.
+    const Vec3d dx(kD0 - 6e-5, 8e-4, -5e-4), v(0.01, -0.02, 0.03), xi_p(0.0, 1e-4, 2e-4);
+    const auto a = bond_force(p, dx, kN, kD0, v, kM, xi_p, 3e-5);
+    const auto b = bond_force(p, R * dx, R * kN, kD0, R * v, kM, R * xi_p, 3e-5);
+    CHECK(a.yielding);
+    CHECK((R * a.f - b.f).norm() <= 1e-12 * a.f.norm());
+    CHECK((R * a.xi_p - b.xi_p).norm() <= 1e-12 * a.xi_p.norm());
+    CHECK(b.up == doctest::Approx(a.up).epsilon(1e-12));
+}
