@@ -34,7 +34,8 @@
 // shear (friction of the contact itself comes on top where the structure's friction > 0).
 //
 // Damping F_d = -beta 2 sqrt(m* K) v (normal and tangential parts with their own tangent
-// stiffness K = dF/du and the relative velocity at the bond); m* is the reduced mass of the two
+// stiffness K = dF/du; v the difference of the two blocks' velocities at the bond's midpoint,
+// which vanishes for a rigid motion of the pair); m* is the reduced mass of the two
 // bodies divided by the number of bonds between them, so an interface is damped as a whole at
 // beta of critical. While a bond slips plastically its tangential force is the cap alone.
 #pragma once
