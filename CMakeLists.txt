@@ -34,7 +34,7 @@ find_package(tomlplusplus REQUIRED)
 add_subdirectory(engine)
 add_subdirectory(modules)
 
-add_executable(sabo engine/app/main.cpp)
+add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp)
 target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11)
 
 if(SABO_BUILD_TESTS)

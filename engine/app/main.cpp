@@ -1,5 +1,6 @@
 // The sabo command line: run, info, graph, modules. Thread control (global_control + task_arena),
 // plugin loading and one-line error reporting live here.
+#include "app/sweep.hpp"
 #include "core/log.hpp"
 #include "runtime/simulation.hpp"
 
@@ -118,6 +119,21 @@ int main(int argc, char** argv) {
     graph->add_option("--set", opt.overrides, "Override a case key");
     graph->add_option("--dot", dot_file, "Also write Graphviz DOT to this file");
     auto* mods = app.add_subcommand("modules", "List registered modules, their fields and nodes");
+    SweepOptions sw;
+    auto* swp = app.add_subcommand(
+        "sweep", "Run a case for several values of a key, or bisect it against a criterion");
+    swp->add_option("case", sw.case_file, "Case file (TOML)")->required();
+    swp->add_option("--param", sw.param, "Case key to vary, e.g. bonds.alpha")->required();
+    swp->add_option("--values", sw.values, "Comma-separated values: a,b,c");
+    swp->add_option("--bisect", sw.bisect, "Bisect between LO:HI");
+    swp->add_option("--tol", sw.tol, "Bisection stops when HI - LO <= tol");
+    swp->add_option("--criterion", sw.criterion,
+                    "Failure criterion on a run.json metric, e.g. 'intact_bond_fraction < 0.9'")
+        ->required();
+    swp->add_option("--out", sw.out_dir, "Output folder (default out/<case folder>_sweep)");
+    swp->add_option("--threads", sw.threads, "Worker threads of each run (0 = all cores)")
+        ->check(CLI::NonNegativeNumber);
+    swp->add_option("--set", sw.overrides, "Override a case key in every run (repeatable)");
 
     try {
         app.parse(argc, argv);
@@ -137,6 +153,10 @@ int main(int argc, char** argv) {
         if (*mods) {
             list_modules(reg);
             return 0;
+        }
+        if (*swp) {
+            sw.plugins = plugins;
+            return sweep(sw);
         }
         if (end_time > 0)
             opt.end_time = end_time;

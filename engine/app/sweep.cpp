@@ -1,0 +1,347 @@
+// sabo sweep (see sweep.hpp): child `sabo run` processes, sweep.csv, a PNG plot through
+// matplotlib, the threshold interval of a bisection.
+#include "app/sweep.hpp"
+
+#include "core/error.hpp"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <regex>
+#include <sstream>
+
+namespace sabo {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// A reader for the JSON that sabo writes: finds one number by a path of object keys.
+class JsonCursor {
+public:
+    explicit JsonCursor(const std::string& s) : s_(s) {}
+
+    /// Value at `keys` below the current object (NaN if absent or not a number).
+    double number_at(const std::vector<std::string>& keys, std::size_t k = 0) {
+        ws();
+        if (k == keys.size()) {
+            if (peek() == '-' || std::isdigit(static_cast<unsigned char>(peek()))) {
+                std::size_t used = 0;
+                const double v = std::stod(s_.substr(i_), &used);
+                i_ += used;
+                return v;
+            }
+            skip_value();
+            return kNaN;
+        }
+        if (peek() != '{') {
+            skip_value();
+            return kNaN;
+        }
+        ++i_;
+        double found = kNaN;
+        while (true) {
+            ws();
+            if (peek() == '}') {
+                ++i_;
+                return found;
+            }
+            const std::string key = string();
+            ws();
+            expect(':');
+            if (key == keys[k])
+                found = number_at(keys, k + 1);
+            else
+                skip_value();
+            ws();
+            if (peek() == ',')
+                ++i_;
+        }
+    }
+
+private:
+    char peek() const { return i_ < s_.size() ? s_[i_] : '\0'; }
+    void ws() {
+        while (i_ < s_.size() && std::isspace(static_cast<unsigned char>(s_[i_])))
+            ++i_;
+    }
+    void expect(char c) {
+        if (peek() != c)
+            throw Error(std::string("run.json: expected '") + c + "' at offset " +
+                        std::to_string(i_));
+        ++i_;
+    }
+    std::string string() {
+        expect('"');
+        std::string out;
+        while (i_ < s_.size() && s_[i_] != '"') {
+            if (s_[i_] == '\\')
+                ++i_;
+            out += s_[i_++];
+        }
+        expect('"');
+        return out;
+    }
+    void skip_value() {
+        ws();
+        const char c = peek();
+        if (c == '"') {
+            string();
+        } else if (c == '{' || c == '[') {
+            const char close = c == '{' ? '}' : ']';
+            ++i_;
+            while (true) {
+                ws();
+                if (peek() == close) {
+                    ++i_;
+                    return;
+                }
+                if (c == '{') {
+                    string();
+                    ws();
+                    expect(':');
+                }
+                skip_value();
+                ws();
+                if (peek() == ',')
+                    ++i_;
+                else if (peek() != close)
+                    throw Error("run.json: malformed at offset " + std::to_string(i_));
+            }
+        } else {
+            while (i_ < s_.size() && !std::strchr(",}] \n\t\r", s_[i_]))
+                ++i_;
+        }
+    }
+    const std::string& s_;
+    std::size_t i_ = 0;
+};
+
+struct Criterion {
+    std::string metric, op;
+    double threshold = 0;
+    bool holds(double v) const {
+        if (std::isnan(v))
+            return false; // an absent metric (e.g. no first_break_time) never meets it
+        if (op == "<")
+            return v < threshold;
+        if (op == "<=")
+            return v <= threshold;
+        if (op == ">")
+            return v > threshold;
+        return v >= threshold;
+    }
+    std::string text() const {
+        std::ostringstream o;
+        o << metric << " " << op << " " << threshold;
+        return o.str();
+    }
+};
+
+Criterion parse_criterion(const std::string& s) {
+    static const std::regex re(
+        R"(^\s*([A-Za-z_][\w.]*)\s*(<=|>=|<|>)\s*([-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?)\s*$)");
+    std::smatch m;
+    if (!std::regex_match(s, m, re))
+        throw Error("--criterion '" + s +
+                    "': expected '<metric> <op> <number>' with op one of < <= > >= (e.g. "
+                    "'intact_bond_fraction < 0.9', 'max_block_displacement > 0.5')");
+    return {m[1], m[2], std::stod(m[3])};
+}
+
+std::string fmt(double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.10g", v);
+    return b;
+}
+
+std::string self_exe() {
+    std::error_code ec;
+    const auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (ec)
+        throw Error("sweep: cannot find the sabo executable (/proc/self/exe)");
+    return p.string();
+}
+
+/// One `sabo run` in its own process, output to dir (log in dir/sweep_run.log).
+int run_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
+    std::vector<char*> argv;
+    for (const auto& a : args)
+        argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    std::fflush(nullptr);
+    const pid_t pid = fork();
+    if (pid < 0)
+        throw Error("sweep: fork failed");
+    if (pid == 0) {
+        FILE* f = std::fopen(log.c_str(), "w");
+        if (f) {
+            dup2(fileno(f), 1);
+            dup2(fileno(f), 2);
+        }
+        execvp(argv[0], argv.data());
+        _exit(127);
+    }
+    int status = 0;
+    if (waitpid(pid, &status, 0) < 0)
+        throw Error("sweep: waitpid failed");
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+struct Row {
+    int run = 0;
+    double value = 0, metric = kNaN;
+    bool meets = false;
+    std::string dir;
+};
+
+const char* kPlot = R"(import csv, sys
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+rows = list(csv.DictReader(open(sys.argv[1])))
+rows.sort(key=lambda r: float(r["value"]))
+x = [float(r["value"]) for r in rows]
+y = [float(r["metric"]) for r in rows]
+c = ["tab:red" if r["criterion"] == "1" else "tab:blue" for r in rows]
+fig, ax = plt.subplots(figsize=(6, 4))
+ax.plot(x, y, color="0.6", lw=1)
+ax.scatter(x, y, c=c, zorder=3)
+ax.axhline(float(sys.argv[5]), color="0.3", ls="--", lw=1)
+ax.set_xlabel(sys.argv[3])
+ax.set_ylabel(sys.argv[4])
+ax.set_title("red: " + sys.argv[6] + " holds")
+fig.tight_layout()
+fig.savefig(sys.argv[2], dpi=120)
+)";
+
+} // namespace
+
+double json_metric(const std::string& json, const std::string& path) {
+    std::vector<std::string> keys{"metrics"};
+    std::stringstream ss(path);
+    for (std::string k; std::getline(ss, k, '.');)
+        keys.push_back(k);
+    return JsonCursor(json).number_at(keys);
+}
+
+int sweep(const SweepOptions& o) {
+    if (o.values.empty() == o.bisect.empty())
+        throw Error("sweep: give either --values a,b,c or --bisect LO:HI");
+    const Criterion crit = parse_criterion(o.criterion);
+    const std::filesystem::path out =
+        o.out_dir.empty()
+            ? std::filesystem::path("out") /
+                  (std::filesystem::path(o.case_file).parent_path().filename().string() + "_sweep")
+            : std::filesystem::path(o.out_dir);
+    std::filesystem::create_directories(out);
+    const std::string exe = self_exe();
+    std::vector<Row> rows;
+    std::ofstream table(out / "sweep.csv");
+    table << "run,value,metric,criterion,out\n";
+
+    auto evaluate = [&](double v) -> const Row& {
+        Row r;
+        r.run = static_cast<int>(rows.size());
+        r.value = v;
+        char name[32];
+        std::snprintf(name, sizeof name, "run_%03d", r.run);
+        r.dir = (out / name).string();
+        std::vector<std::string> args{exe};
+        for (const auto& p : o.plugins) {
+            args.push_back("--plugin");
+            args.push_back(p);
+        }
+        args.insert(args.end(), {"run", o.case_file, "--out", r.dir, "--quiet", "--threads",
+                                 std::to_string(o.threads), "--set", o.param + "=" + fmt(v)});
+        for (const auto& s : o.overrides) {
+            args.push_back("--set");
+            args.push_back(s);
+        }
+        std::filesystem::create_directories(r.dir);
+        const auto log = std::filesystem::path(r.dir) / "sweep_run.log";
+        std::fprintf(stderr, "[sweep] run %d: %s = %s ...", r.run, o.param.c_str(), fmt(v).c_str());
+        const int rc = run_child(args, log);
+        if (rc != 0)
+            throw Error("sweep: run " + std::to_string(r.run) + " (" + o.param + " = " + fmt(v) +
+                        ") exited with " + std::to_string(rc) + "; see " + log.string());
+        std::ifstream in(std::filesystem::path(r.dir) / "run.json");
+        std::stringstream text;
+        text << in.rdbuf();
+        r.metric = json_metric(text.str(), crit.metric);
+        r.meets = crit.holds(r.metric);
+        std::fprintf(stderr, " %s = %s: %s\n", crit.metric.c_str(), fmt(r.metric).c_str(),
+                     r.meets ? "criterion holds" : "criterion does not hold");
+        table << r.run << "," << fmt(v) << "," << fmt(r.metric) << "," << (r.meets ? 1 : 0) << ","
+              << r.dir << "\n";
+        table.flush();
+        rows.push_back(r);
+        return rows.back();
+    };
+
+    std::string summary;
+    if (!o.values.empty()) {
+        std::stringstream ss(o.values);
+        for (std::string t; std::getline(ss, t, ',');) {
+            char* end = nullptr;
+            const double v = std::strtod(t.c_str(), &end);
+            if (end == t.c_str() || *end != '\0')
+                throw Error("sweep: --values: '" + t + "' is not a number");
+            evaluate(v);
+        }
+        for (const auto& r : rows)
+            summary += o.param + " = " + fmt(r.value) + ": " + crit.metric + " = " + fmt(r.metric) +
+                       (r.meets ? " (holds)\n" : " (does not hold)\n");
+    } else {
+        const auto colon = o.bisect.find(':');
+        if (colon == std::string::npos)
+            throw Error("sweep: --bisect expects LO:HI, got '" + o.bisect + "'");
+        double lo = std::stod(o.bisect.substr(0, colon)),
+               hi = std::stod(o.bisect.substr(colon + 1));
+        if (!(hi > lo) || !(o.tol > 0))
+            throw Error("sweep: --bisect needs LO < HI and --tol > 0");
+        const bool at_lo = evaluate(lo).meets;
+        const bool at_hi = evaluate(hi).meets;
+        if (at_lo == at_hi)
+            throw Error("sweep: the criterion '" + crit.text() + "' " +
+                        (at_lo ? "holds" : "does not hold") + " at both " + o.param + " = " +
+                        fmt(lo) + " and " + fmt(hi) + ": no threshold to bisect (see " +
+                        (out / "sweep.csv").string() + ")");
+        while (hi - lo > o.tol) {
+            const double mid = 0.5 * (lo + hi);
+            (evaluate(mid).meets == at_lo ? lo : hi) = mid;
+        }
+        summary = "threshold: " + o.param + " in [" + fmt(lo) + ", " + fmt(hi) + "] (width " +
+                  fmt(hi - lo) + " <= " + fmt(o.tol) + "); '" + crit.text() + "' " +
+                  (at_lo ? "holds" : "does not hold") + " at " + fmt(lo) + " and " +
+                  (at_lo ? "does not hold" : "holds") + " at " + fmt(hi) + "\n";
+    }
+    table.close();
+    std::printf("%s", summary.c_str());
+    std::printf("sweep.csv: %s\n", (out / "sweep.csv").c_str());
+
+    // The plot: matplotlib through Debian's python3 (no PNG, with a warning, if unavailable).
+    const auto script = out / "plot_sweep.py";
+    std::ofstream(script) << kPlot;
+    const std::string py =
+        std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+    const auto png = out / "sweep.png";
+    const int rc = run_child({py, script.string(), (out / "sweep.csv").string(), png.string(),
+                              o.param, crit.metric, fmt(crit.threshold), crit.text()},
+                             out / "plot_sweep.log");
+    if (rc == 0)
+        std::printf("plot: %s\n", png.c_str());
+    else
+        std::fprintf(stderr,
+                     "sabo: warning: no sweep.png (python3 with matplotlib failed; see %s)\n",
+                     (out / "plot_sweep.log").c_str());
+    return 0;
+}
+
+} // namespace sabo

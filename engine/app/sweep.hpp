@@ -1,0 +1,30 @@
+// sabo sweep: runs a case for a list of values of one case key, or bisects that key between two
+// values against a failure criterion on a run.json metric ("intact_bond_fraction < 0.9").
+// Every run is an independent `sabo run` process with its own output folder.
+#pragma once
+#include <string>
+#include <vector>
+
+namespace sabo {
+
+struct SweepOptions {
+    std::string case_file;
+    std::string param;                  ///< case key, e.g. bonds.alpha
+    std::string values;                 ///< "a,b,c"
+    std::string bisect;                 ///< "LO:HI"
+    double tol = 0;                     ///< bisection stops when HI - LO <= tol
+    std::string criterion;              ///< "<metric> <op> <number>", op one of < <= > >=
+    std::string out_dir;                ///< default out/<case>_sweep
+    int threads = 0;                    ///< --threads of each run
+    std::vector<std::string> overrides; ///< extra --set for every run
+    std::vector<std::string> plugins;   ///< --plugin for every run
+};
+
+/// Runs the sweep; returns the exit code (0: done, 1: an error was printed).
+int sweep(const SweepOptions& o);
+
+/// The number at a dotted path (e.g. "bonds.column.broken") under "metrics" of a run.json text;
+/// NaN when absent or not a number. Exposed for tests.
+double json_metric(const std::string& json, const std::string& path);
+
+} // namespace sabo
