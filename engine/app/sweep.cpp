@@ -155,6 +155,15 @@ Criterion parse_criterion(const std::string& s) {
     return {m[1], m[2], std::stod(m[3])};
 }
 
+/// A whole string as a number, or an error naming what it was for.
+double number(const std::string& t, const std::string& what) {
+    char* end = nullptr;
+    const double v = std::strtod(t.c_str(), &end);
+    if (t.empty() || end == t.c_str() || *end != '\0' || !std::isfinite(v))
+        throw Error("sweep: " + what + ": '" + t + "' is not a number");
+    return v;
+}
+
 std::string fmt(double v) {
     char b[32];
     std::snprintf(b, sizeof b, "%.10g", v);
@@ -235,6 +244,22 @@ int sweep(const SweepOptions& o) {
     if (o.values.empty() == o.bisect.empty())
         throw Error("sweep: give either --values a,b,c or --bisect LO:HI");
     const Criterion crit = parse_criterion(o.criterion);
+    // Every value is checked before anything runs or is written.
+    std::vector<double> values;
+    double lo = 0, hi = 0;
+    if (!o.values.empty()) {
+        std::stringstream ss(o.values);
+        for (std::string t; std::getline(ss, t, ',');)
+            values.push_back(number(t, "--values"));
+    } else {
+        const auto colon = o.bisect.find(':');
+        if (colon == std::string::npos)
+            throw Error("sweep: --bisect expects LO:HI, got '" + o.bisect + "'");
+        lo = number(o.bisect.substr(0, colon), "--bisect LO");
+        hi = number(o.bisect.substr(colon + 1), "--bisect HI");
+        if (!(hi > lo) || !(o.tol > 0))
+            throw Error("sweep: --bisect needs LO < HI and --tol > 0");
+    }
     const std::filesystem::path out =
         o.out_dir.empty()
             ? std::filesystem::path("out") /
@@ -286,26 +311,13 @@ int sweep(const SweepOptions& o) {
     };
 
     std::string summary;
-    if (!o.values.empty()) {
-        std::stringstream ss(o.values);
-        for (std::string t; std::getline(ss, t, ',');) {
-            char* end = nullptr;
-            const double v = std::strtod(t.c_str(), &end);
-            if (end == t.c_str() || *end != '\0')
-                throw Error("sweep: --values: '" + t + "' is not a number");
+    if (!values.empty()) {
+        for (double v : values)
             evaluate(v);
-        }
         for (const auto& r : rows)
             summary += o.param + " = " + fmt(r.value) + ": " + crit.metric + " = " + fmt(r.metric) +
                        (r.meets ? " (holds)\n" : " (does not hold)\n");
     } else {
-        const auto colon = o.bisect.find(':');
-        if (colon == std::string::npos)
-            throw Error("sweep: --bisect expects LO:HI, got '" + o.bisect + "'");
-        double lo = std::stod(o.bisect.substr(0, colon)),
-               hi = std::stod(o.bisect.substr(colon + 1));
-        if (!(hi > lo) || !(o.tol > 0))
-            throw Error("sweep: --bisect needs LO < HI and --tol > 0");
         const bool at_lo = evaluate(lo).meets;
         const bool at_hi = evaluate(hi).meets;
         if (at_lo == at_hi)
