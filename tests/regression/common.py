@@ -46,6 +46,14 @@ def series(path):
     return {k: [float(r[k]) for r in rows] for k in rows[0]}
 
 
+def block(d, b):
+    """Rows of blocks.csv in run folder d for block b, as numpy arrays by column."""
+    import numpy as np
+    s = series(os.path.join(d, "blocks.csv"))
+    idx = [i for i, x in enumerate(s["block"]) if x == b]
+    return {k: np.array([v[i] for i in idx]) for k, v in s.items()}
+
+
 class Checks:
     """Collects pass/fail lines and ends with 'N passed, N failed' (read by CI)."""
 

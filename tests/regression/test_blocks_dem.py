@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from common import Checks, out_dir, run, run_json, series
+from common import Checks, block, out_dir, run, run_json
 
 c = Checks()
 DP = 0.02
@@ -49,12 +49,6 @@ walls = ["z-"]
     p = run(["run", path, "--out", d, "--quiet"] + (["--steps", str(steps)] if steps else []),
             check=check)
     return d if check else (d, p)
-
-
-def block(d, b):
-    s = series(os.path.join(d, "blocks.csv"))
-    idx = [i for i, x in enumerate(s["block"]) if x == b]
-    return {k: np.array([v[i] for i in idx]) for k, v in s.items()}
 
 
 # --- Resting block: settles by the Hertz overlap, then neither drifts nor jitters ----------

@@ -12,7 +12,7 @@ import re
 import h5py
 import numpy as np
 
-from common import Checks, case, out_dir, run, run_json, series
+from common import Checks, block, case, out_dir, run, run_json, series
 
 c = Checks()
 DP = 0.02
@@ -71,12 +71,6 @@ def load(block, rate=(0, 0, 0), force=(0, 0, 0), point=None, start=0.0, structur
     if point:
         t += f"point = [{point[0]!r}, {point[1]!r}, {point[2]!r}]\n"
     return t
-
-
-def block(d, b):
-    s = series(os.path.join(d, "blocks.csv"))
-    idx = [i for i, x in enumerate(s["block"]) if x == b]
-    return {k: np.array([v[i] for i in idx]) for k, v in s.items()}
 
 
 PAIR = 'name = "s"\nmin = [0.0, 0.0, 0.0]\nmax = [0.2, 0.1, 0.1]\nsplit = [2, 1, 1]\nfriction = 0.0\n'
