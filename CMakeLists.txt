@@ -34,7 +34,12 @@ find_package(tomlplusplus REQUIRED)
 add_subdirectory(engine)
 add_subdirectory(modules)
 
-add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp)
+# scripts/plot.py compiled into sabo (sabo run --plots writes it to the output folder and runs it).
+file(READ ${CMAKE_SOURCE_DIR}/scripts/plot.py SABO_PLOT_PY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/scripts/plot.py)
+configure_file(engine/app/plot_script.cpp.in ${CMAKE_BINARY_DIR}/plot_script.cpp @ONLY)
+add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp engine/app/process.cpp
+                    ${CMAKE_BINARY_DIR}/plot_script.cpp)
 target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11)
 
 if(SABO_BUILD_TESTS)

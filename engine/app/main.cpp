@@ -1,5 +1,6 @@
 // The sabo command line: run, info, graph, modules. Thread control (global_control + task_arena),
 // plugin loading and one-line error reporting live here.
+#include "app/process.hpp"
 #include "app/sweep.hpp"
 #include "core/log.hpp"
 #include "runtime/simulation.hpp"
@@ -109,6 +110,9 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"graph", "staged"}));
     run->add_flag("--quiet", opt.quiet,
                   "Periodic log lines instead of a progress line; no profile table");
+    bool plots = false;
+    run->add_flag("--plots", plots,
+                  "At the end, draw the series as PNG in OUT/plots (scripts/plot.py, matplotlib)");
 
     auto* info =
         app.add_subcommand("info", "Particle counts, memory, modules and time-step estimate");
@@ -172,6 +176,8 @@ int main(int argc, char** argv) {
             sim.setup();
             if (*run) {
                 interrupted = !sim.run();
+                if (plots)
+                    make_run_plots(sim.out_dir());
             } else if (*info) {
                 const auto& st = sim.store();
                 std::printf("case %s (%s)\n", sim.case_name().c_str(), case_file.c_str());

@@ -2,10 +2,9 @@
 // matplotlib, the threshold interval of a bisection.
 #include "app/sweep.hpp"
 
-#include "core/error.hpp"
+#include "app/process.hpp"
 
-#include <sys/wait.h>
-#include <unistd.h>
+#include "core/error.hpp"
 
 #include <cctype>
 #include <cmath>
@@ -170,39 +169,6 @@ std::string fmt(double v) {
     return b;
 }
 
-std::string self_exe() {
-    std::error_code ec;
-    const auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
-    if (ec)
-        throw Error("sweep: cannot find the sabo executable (/proc/self/exe)");
-    return p.string();
-}
-
-/// One `sabo run` in its own process, output to dir (log in dir/sweep_run.log).
-int run_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
-    std::vector<char*> argv;
-    for (const auto& a : args)
-        argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    std::fflush(nullptr);
-    const pid_t pid = fork();
-    if (pid < 0)
-        throw Error("sweep: fork failed");
-    if (pid == 0) {
-        FILE* f = std::fopen(log.c_str(), "w");
-        if (f) {
-            dup2(fileno(f), 1);
-            dup2(fileno(f), 2);
-        }
-        execvp(argv[0], argv.data());
-        _exit(127);
-    }
-    int status = 0;
-    if (waitpid(pid, &status, 0) < 0)
-        throw Error("sweep: waitpid failed");
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-}
-
 struct Row {
     int run = 0;
     double value = 0, metric = kNaN;
@@ -341,8 +307,7 @@ int sweep(const SweepOptions& o) {
     // The plot: matplotlib through Debian's python3 (no PNG, with a warning, if unavailable).
     const auto script = out / "plot_sweep.py";
     std::ofstream(script) << kPlot;
-    const std::string py =
-        std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+    const std::string py = python3();
     const auto png = out / "sweep.png";
     const int rc = run_child({py, script.string(), (out / "sweep.csv").string(), png.string(),
                               o.param, crit.metric, fmt(crit.threshold), crit.text()},

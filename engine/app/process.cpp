@@ -1,0 +1,65 @@
+// Child processes (see process.hpp).
+#include "app/process.hpp"
+
+#include "core/error.hpp"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+
+namespace sabo {
+
+extern const char* const kRunPlotScript; // scripts/plot.py, generated into plot_script.cpp
+
+int run_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
+    std::vector<char*> argv;
+    for (const auto& a : args)
+        argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    std::fflush(nullptr);
+    const pid_t pid = fork();
+    if (pid < 0)
+        throw Error("cannot start '" + args[0] + "': fork failed");
+    if (pid == 0) {
+        FILE* f = std::fopen(log.c_str(), "w");
+        if (f) {
+            dup2(fileno(f), 1);
+            dup2(fileno(f), 2);
+        }
+        execvp(argv[0], argv.data());
+        _exit(127);
+    }
+    int status = 0;
+    if (waitpid(pid, &status, 0) < 0)
+        throw Error("waitpid failed for '" + args[0] + "'");
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+std::string self_exe() {
+    std::error_code ec;
+    const auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (ec)
+        throw Error("cannot find the sabo executable (/proc/self/exe)");
+    return p.string();
+}
+
+std::string python3() {
+    return std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
+bool make_run_plots(const std::filesystem::path& dir) {
+    const auto script = dir / "plot.py";
+    std::ofstream(script) << kRunPlotScript;
+    const auto log = dir / "plot.log";
+    if (run_child({python3(), script.string(), dir.string()}, log) == 0) {
+        std::fprintf(stderr, "sabo: plots in %s\n", (dir / "plots").c_str());
+        return true;
+    }
+    std::fprintf(stderr, "sabo: warning: no plots (python3 with matplotlib failed; see %s)\n",
+                 log.c_str());
+    return false;
+}
+
+} // namespace sabo

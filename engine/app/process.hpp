@@ -1,0 +1,24 @@
+// Child processes of the CLI: `sabo sweep`'s runs and the matplotlib scripts that draw plots.
+#pragma once
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace sabo {
+
+/// Runs args[0] (searched in PATH) with args in its own process, stdout and stderr to `log`;
+/// returns its exit status (128 + signal if it was killed, 127 if it could not start).
+int run_child(const std::vector<std::string>& args, const std::filesystem::path& log);
+
+/// This executable's path (/proc/self/exe).
+std::string self_exe();
+
+/// Debian's /usr/bin/python3 (where python3-matplotlib and python3-h5py load), else python3.
+std::string python3();
+
+/// Writes the run plots of an output folder (scripts/plot.py, compiled into sabo) as
+/// DIR/plots/*.png, leaving a copy of the script as DIR/plot.py; log in DIR/plot.log.
+/// Returns false (after a warning on stderr) when python3 or matplotlib failed.
+bool make_run_plots(const std::filesystem::path& dir);
+
+} // namespace sabo
