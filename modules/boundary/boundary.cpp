@@ -1,6 +1,8 @@
 // The boundary module (PHYSICS.md §2): dynamic boundary particles (DBC) for tanks and boxes on
 // the dp lattice, with a configurable number of layers, and the boundary density clamp >= rho0.
+#include "boundary/wall_geometry.hpp"
 #include "core/log.hpp"
+#include "io/ascii_grid.hpp"
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 #include "sph/fields.hpp"
@@ -18,15 +20,27 @@ struct Shape {
     std::string where;
 };
 
+/// A terrain surface from an ESRI ASCII grid ([[boundary.terrain]]).
+struct Terrain {
+    AsciiGrid grid;
+    Vec3d shift = Vec3d::Zero(); ///< added to the grid's x, y and elevation
+    int layers = 2;
+    std::string where;
+    /// World elevation at (x, y); nullopt outside the grid or next to NODATA.
+    std::optional<double> z(double x, double y) const {
+        const auto e = grid.elevation(x - shift[0], y - shift[1]);
+        return e ? std::optional<double>(*e + shift[2]) : std::nullopt;
+    }
+};
+
 class BoundaryModule final : public Module {
 public:
     std::string name() const override { return "boundary"; }
     /// Reads the sph module's parameters (dp, h, ...) in configure().
     std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
-        return "DBC walls: tanks (open or closed faces) and boxes on the dp lattice, layers "
-               "(default 2), "
-               "density clamp";
+        return "DBC walls: tanks (open or closed faces), boxes and terrain grids (.asc) on the dp "
+               "lattice, layers (default 2), density clamp";
     }
 
     void configure(Simulation& sim, Section root) override {
@@ -63,6 +77,22 @@ public:
                 t.fail("layers", "must be >= 0 (0 fills the box)");
             shapes_.push_back(check(sim, t, s));
         }
+        for (auto& t : b.tables("terrain")) {
+            const std::string file = t.string("file");
+            const auto path = sim.config().dir() / file;
+            if (!std::filesystem::exists(path)) {
+                std::string msg = path.string(); // (built in steps: GCC 12's -Wrestrict misfires)
+                msg += " does not exist";
+                t.fail("file", msg);
+            }
+            Terrain tr{AsciiGrid::load(path), t.vec3("shift", Vec3d::Zero()),
+                       static_cast<int>(t.integer("layers", layers)), t.path()};
+            if (tr.layers < 1)
+                t.fail("layers", "must be >= 1");
+            terrains_.push_back(std::move(tr));
+        }
+        sim.shared<WallGeometry>("walls").inside.push_back(
+            [this](const Vec3d& x, double c) { return solid(x, c); });
     }
 
     void declare(Declarations& d) override {
@@ -106,6 +136,89 @@ public:
                         "' puts wall particles outside the domain (its outer layers need room: " +
                         std::to_string(s.layers) + " x dp beyond min/max)");
         }
+        make_terrains(sim);
+    }
+
+    /// Terrain particles fill the domain's dp lattice (x = domain min + (i + 1/2) dp on each
+    /// axis) below the surface, to a vertical depth of layers dp sqrt(1 + |grad z|^2), i.e.
+    /// `layers` particles across the surface however steep it is. Columns outside the grid or
+    /// next to NODATA get none (a hole the fluid falls through); the domain crops the rest.
+    void make_terrains(Simulation& sim) {
+        const Domain& d = sim.domain();
+        std::array<long, 3> n;
+        for (int a = 0; a < 3; ++a)
+            n[a] = static_cast<long>(std::floor((d.hi[a] - d.lo[a]) / dp_ + 1e-9));
+        for (const auto& t : terrains_) {
+            const std::size_t before = sim.store().size();
+            long columns = 0, missing = 0;
+            for (long j = 0; j < n[1]; ++j)
+                for (long i = 0; i < n[0]; ++i) {
+                    const double x = d.lo[0] + (i + 0.5) * dp_, y = d.lo[1] + (j + 0.5) * dp_;
+                    const auto zs = t.z(x, y);
+                    const auto g = t.grid.gradient(x - t.shift[0], y - t.shift[1]);
+                    if (!zs || !g) {
+                        ++missing;
+                        continue;
+                    }
+                    const double depth =
+                        t.layers * dp_ * std::sqrt(1 + g->first * g->first + g->second * g->second);
+                    const Vec3d nrm = Vec3d(-g->first, -g->second, 1.0).normalized();
+                    // Lattice levels z_k in (zs - depth, zs].
+                    const long k1 = static_cast<long>(std::floor((*zs - d.lo[2]) / dp_ - 0.5));
+                    const long k0 =
+                        static_cast<long>(std::floor((*zs - depth - d.lo[2]) / dp_ - 0.5)) + 1;
+                    bool any = false;
+                    for (long k = std::max(k0, 0L); k <= std::min(k1, n[2] - 1); ++k) {
+                        add(sim, Vec3d(x, y, d.lo[2] + (k + 0.5) * dp_), nrm);
+                        any = true;
+                    }
+                    columns += any;
+                }
+            const std::size_t made = sim.store().size() - before;
+            if (made == 0)
+                throw Error(sim.config().file() + ": '" + t.where +
+                            "' makes no particle: the grid does not overlap the domain (check "
+                            "the grid's corner, cellsize, `shift` and [domain])");
+            log::info("boundary: terrain '{}': {} particles in {} columns ({} layers), elevation "
+                      "{:.4g} to {:.4g} m; {} lattice columns outside the grid or at NODATA",
+                      t.where, made, columns, t.layers, t.grid.min_value() + t.shift[2],
+                      t.grid.max_value() + t.shift[2], missing);
+        }
+    }
+
+    /// Is x inside a box, beyond a tank's walled face (within its outer layers) or below a
+    /// terrain surface, or on the fluid side closer than c to one of those surfaces? With
+    /// c = dp/2 these are the fluid particles closer than dp to where wall particles sit.
+    bool solid(const Vec3d& x, double c) const {
+        const double e = 1e-9 * dp_;
+        const double half = 0.5 * dp_;
+        for (const auto& s : shapes_) {
+            if (s.type == Shape::box) {
+                if ((x.array() > s.lo.array() - c + e).all() &&
+                    (x.array() < s.hi.array() + c - e).all())
+                    return true;
+                continue;
+            }
+            bool within_outer = true, in_fluid_region = true;
+            for (int a = 0; a < 3; ++a) {
+                const double lo = s.lo[a] - (s.faces[2 * a] ? s.layers * dp_ : 0.0);
+                const double hi = s.hi[a] + (s.faces[2 * a + 1] ? s.layers * dp_ : 0.0);
+                if (s.faces[2 * a] || s.faces[2 * a + 1])
+                    within_outer &= x[a] > lo - half && x[a] < hi + half;
+                if (s.faces[2 * a] && x[a] < s.lo[a] + c - e)
+                    in_fluid_region = false;
+                if (s.faces[2 * a + 1] && x[a] > s.hi[a] - c + e)
+                    in_fluid_region = false;
+            }
+            if (within_outer && !in_fluid_region)
+                return true;
+        }
+        for (const auto& t : terrains_) {
+            const auto zs = t.z(x[0], x[1]);
+            if (zs && x[2] < *zs + c)
+                return true;
+        }
+        return false;
     }
 
     /// Fluid particles closer than dp to where this module's wall particles sit (inside a box,
@@ -113,34 +226,10 @@ public:
     /// overlap obstacles and walls. Counted in the log.
     void resolve_overlaps(Simulation& sim) override {
         const auto& st = sim.store();
-        const double e = 1e-9 * dp_;
-        const double half = 0.5 * dp_;
-        auto in_wall = [&](const Shape& s, const Vec3d& x) {
-            if (s.type == Shape::box)
-                return ((x.array() > s.lo.array() - half + e).all() &&
-                        (x.array() < s.hi.array() + half - e).all());
-            bool within_outer = true, in_fluid_region = true;
-            for (int a = 0; a < 3; ++a) {
-                const double lo = s.lo[a] - (s.faces[2 * a] ? s.layers * dp_ : 0.0);
-                const double hi = s.hi[a] + (s.faces[2 * a + 1] ? s.layers * dp_ : 0.0);
-                if (s.faces[2 * a] || s.faces[2 * a + 1])
-                    within_outer &= x[a] > lo - half && x[a] < hi + half;
-                if (s.faces[2 * a] && x[a] < s.lo[a] + half - e)
-                    in_fluid_region = false;
-                if (s.faces[2 * a + 1] && x[a] > s.hi[a] - half + e)
-                    in_fluid_region = false;
-            }
-            return within_outer && !in_fluid_region;
-        };
         const auto kind = st.kinds();
         const auto pos = st.positions();
         const std::size_t removed = sim.remove_particles([&](Index i) {
-            if (kind[i] != static_cast<std::uint8_t>(Kind::fluid))
-                return false;
-            for (const auto& s : shapes_)
-                if (in_wall(s, pos[i]))
-                    return true;
-            return false;
+            return kind[i] == static_cast<std::uint8_t>(Kind::fluid) && solid(pos[i], 0.5 * dp_);
         });
         if (removed)
             log::info("boundary: removed {} fluid particles that overlapped walls", removed);
@@ -247,6 +336,7 @@ private:
     }
 
     std::vector<Shape> shapes_;
+    std::vector<Terrain> terrains_;
     double dp_ = 0, rho0_ = 1000;
     std::array<bool, 3> periodic_{false, false, false};
     FieldId rho_ = 0, kind_ = 0, normal_ = 0;
