@@ -10,6 +10,7 @@
 #include "blocks/rigid.hpp"
 
 #include <array>
+#include <functional>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -25,6 +26,8 @@ struct Structure {
     double restitution = 0.5, floor_restitution = 0.5;
     double friction = 0.5, floor_friction = 0.5;
     Vec3d velocity = Vec3d::Zero(), angular_velocity = Vec3d::Zero();
+    bool cut_by_walls = false;   ///< particles within dp of walls removed at set-up
+    Vec3d flow = Vec3d::UnitX(); ///< unit direction of the flow it stands in (its upstream side)
     int first_body = 0, bodies = 0; ///< its blocks are bodies [first_body, first_body + bodies)
 };
 
@@ -33,7 +36,8 @@ struct Body {
     int structure = 0;
     std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
     std::uint32_t slot_begin = 0, slot_end = 0;
-    double face = 1; ///< particles on the block's largest face
+    double face = 1;   ///< particles on the block's largest face
+    double radius = 0; ///< largest distance of its particles from its centre
     double mass = 0;
     Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
     Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
@@ -44,6 +48,7 @@ struct Body {
     // Wrench of the latest half-step (without gravity and loads) and its parts: written by
     // blocks.sum under struct:blocks.wrench, not struct:blocks.bodies (read them through that).
     Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
+    Vec3d T_fluid = Vec3d::Zero();
     Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
     // Maxima over the run.
     double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
@@ -64,10 +69,24 @@ struct Body {
 /// Forces and torques (about each body's centre R) that another module adds to every body in
 /// each half-step. Register in configure(); the module's node declares writes(resource) and
 /// fills force and torque (one entry per body); blocks.sum reads the resource and adds them.
+///
+/// With the DEM sub-cycle ([blocks] subcycle = true) the bodies move in sub-steps inside
+/// blocks.integrate, and a source is evaluated there at each sub-step's body state through the
+/// hooks below (its node then does nothing). Each sub-step is a predictor and a corrector:
+/// substep(false, t) gives the predictor's wrench from the source's working state (a trial),
+/// substep(true, t) the corrector's and advances the working state to the sub-step's end t.
+/// begin() sets the working state to the committed one (start of each half-step's sub-cycle);
+/// end(true) commits the working state (after the step's corrector), end(false) drops it.
+/// substep returns the source's time-step limit on a sub-step, divided by the CFL factor as a
+/// dt limit is; initial_limit() the same before the first step.
 struct WrenchSource {
     std::string resource;
     const std::vector<Vec3d>* force = nullptr;
     const std::vector<Vec3d>* torque = nullptr;
+    std::function<void()> begin;
+    std::function<double(bool corrector, double t_end)> substep;
+    std::function<void(bool keep)> end;
+    std::function<double()> initial_limit;
 };
 
 struct BlockSystem {
@@ -78,6 +97,8 @@ struct BlockSystem {
     /// Contact laws between structures s and t (laws[s * n + t]) and of structure s against walls.
     std::vector<ContactLaw> laws, wall_laws;
     std::vector<WrenchSource> wrench_sources;
+    /// The DEM sub-cycle is on ([blocks] subcycle; set in blocks' configure()).
+    bool subcycle = false;
     /// Per structure, a factor on the contact force between two of its blocks (empty: 1; the
     /// bonds module's mode "literal" sets 1 - alpha for its structures). Set in configure().
     std::vector<double> same_structure_contact_scale;

@@ -15,6 +15,8 @@
 //   blocks.integrate  (stage 50) Newton-Euler in the predictor/corrector (rigid.hpp), then the
 //                     exact rigid motion of the block particles.
 #include "blocks/block_system.hpp"
+#include "blocks/structure_metrics.hpp"
+#include "boundary/wall_geometry.hpp"
 #include "hbp/rheology.hpp"
 #include "sph/fields.hpp"
 #include "sph/sph.hpp"
@@ -28,6 +30,8 @@
 #include <tbb/parallel_reduce.h>
 
 #include <map>
+#include <set>
+#include <unordered_map>
 #include <numbers>
 #include <optional>
 
@@ -67,6 +71,11 @@ struct Candidate {
     int body; ///< partner's block, -1 for a wall
     ContactGeometry g;
     Vec3d v; ///< v_k - v_l
+    // For the DEM sub-cycle, which re-evaluates the pair at each sub-step's body state:
+    Index partner = 0;          ///< store index of l (a wall particle's position is fixed)
+    std::uint32_t partner_slot = 0;
+    Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - x_l + shift
+    bool active = true;          ///< touching, or closing within kApproach dp
 };
 
 /// Tangential spring of one contact pair, kept between steps.
@@ -76,8 +85,13 @@ struct Spring {
 };
 
 /// Per particle: up to 4 face patches on each of 3 faces at a corner, plus edge and corner
-/// neighbours with small weights; an overflow is an error naming the particle.
-constexpr int kMaxContacts = 32;
+/// neighbours with small weights; the sub-cycle keeps every partner within sqrt(3) dp (a
+/// particle in a corner against walls and two other blocks has up to 36). An overflow is an
+/// error naming the particle.
+constexpr int kMaxContacts = 48;
+/// With the DEM sub-cycle, the largest travel of a block point in one step (in dp), which
+/// keeps the contact candidates found at the step's start valid.
+constexpr double kTravel = 0.2;
 
 class BlocksModule final : public Module {
 public:
@@ -99,6 +113,9 @@ public:
         sys_->dp = dp_;
         Section b = root.table("blocks");
         wall_force_ = b.boolean("wall_force", false);
+        // DEM sub-cycle (PHYSICS.md §6 [choice]): the blocks move in sub-steps of their own
+        // contact and bond time limit inside each fluid step, the fluid's force on them frozen.
+        subcycle_ = sys_->subcycle = b.boolean("subcycle", false);
         int k = 0;
         for (auto& t : root.tables("structure")) {
             sys_->structures.push_back(read_structure(sim, t, k));
@@ -218,16 +235,24 @@ public:
                 sum_node.reads(w.resource);
         sum_node.body = [this](NodeContext& c) { sum(c); };
 
-        d.node("integrate", stage::kIntegrate)
-            .reads(struct_res("blocks.wrench"))
-            .reads(struct_res("blocks.slots"))
-            .reads(global_res("dt"))
-            .reads(field_res("block_offset"))
-            .writes(struct_res("blocks.bodies"))
-            .writes(field_res("position"))
-            .writes(field_res("velocity"))
-            .writes(field_res("block_arm"))
-            .body = [this](NodeContext& c) { integrate(c); };
+        auto& integrate_node = d.node("integrate", stage::kIntegrate)
+                                   .reads(struct_res("blocks.wrench"))
+                                   .reads(struct_res("blocks.slots"))
+                                   .reads(global_res("dt"))
+                                   .reads(field_res("block_offset"))
+                                   .writes(struct_res("blocks.bodies"))
+                                   .writes(field_res("position"))
+                                   .writes(field_res("velocity"))
+                                   .writes(field_res("block_arm"));
+        if (sys_ && sys_->subcycle) {
+            // The sub-cycle evaluates the contacts and the other sources itself.
+            integrate_node.reads(struct_res("blocks.contacts"))
+                .reads(field_res("block_id"))
+                .reads(field_res("wall_normal"));
+            for (const auto& w : sys_->wrench_sources)
+                integrate_node.writes(w.resource);
+        }
+        integrate_node.body = [this](NodeContext& c) { integrate(c); };
     }
 
     void create_particles(Simulation& sim) override {
@@ -275,10 +300,6 @@ public:
                                     st.get<std::int32_t>(block_id_)[p] = id;
                                     st.get<std::int32_t>(slot_)[p] =
                                         static_cast<std::int32_t>(slot++);
-                                    // Only particles on the block's surface can touch another
-                                    // body: the contact search skips the others.
-                                    surface_.push_back(i == i0 || i == i1 - 1 || j == j0 ||
-                                                       j == j1 - 1 || k == k0 || k == k1 - 1);
                                 }
                         body.slot_end = slot;
                         sys_->bodies.push_back(body);
@@ -286,8 +307,13 @@ public:
         }
     }
 
-    /// Fluid particles where the blocks are (closer than dp/2 to a block's box) are removed.
+    /// Structures with cut_by_walls lose their particles closer than dp to a wall particle
+    /// (keyed into terrain or walls); any other overlap with walls or other structures is an
+    /// error. Fluid particles where the blocks are (closer than dp/2 to a block's box) are
+    /// removed.
     void resolve_overlaps(Simulation& sim) override {
+        cut_by_walls(sim);
+        find_surface(sim.store());
         check_overlaps(sim);
         const auto& st = sim.store();
         const double e = 1e-9 * dp_, half = 0.5 * dp_;
@@ -338,10 +364,15 @@ public:
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
                 const Index i = index_[s];
                 arm[i] = pos[i] - b.R;
+                b.radius = std::max(b.radius, arm[i].norm());
                 off[i] = b.q.conjugate() * arm[i];
             }
         }
         resolve_loads();
+        std::size_t fluid = 0;
+        for (std::size_t i = 0; i < st.size(); ++i)
+            fluid += kind[i] == kFluid;
+        metrics_.initialize(*sys_, fluid);
         auto vel = st.get<Vec3f>(velocity_);
         for (std::uint32_t s = 0; s < nslots_; ++s) {
             const Index i = index_[s];
@@ -357,6 +388,14 @@ public:
         slot_limit_.assign(nslots_, DtLimit{});
         neff_.assign(sys_->bodies.size() * (sys_->bodies.size() + 1), 0.0);
         cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
+        if (subcycle_) {
+            for (const auto& w : sys_->wrench_sources)
+                if (!w.substep || !w.begin || !w.end || !w.initial_limit)
+                    throw Error("blocks: [blocks] subcycle = true, but the force source '" +
+                                w.resource + "' cannot be evaluated in sub-steps");
+            sub_arm_.assign(nslots_, Vec3d::Zero());
+            dem_dt_ = 0; // set at the first sub-cycle, once every source is initialised
+        }
         for (std::size_t s = 0; s < sys_->structures.size(); ++s) {
             const auto& S = sys_->structures[s];
             const auto& w = sys_->wall_laws[s];
@@ -370,7 +409,11 @@ public:
         }
     }
 
-    double initial_dt(const Simulation&) const override {
+    double initial_dt(const Simulation& sim) const override {
+        return subcycle_ ? std::numeric_limits<double>::infinity() : initial_contact_dt(sim);
+    }
+
+    double initial_contact_dt(const Simulation&) const {
         // The contact limit of the first step, before any contact was seen: a block of mass M
         // meeting a wall with its largest face at its initial speed (at least the speed of a
         // fall through dp).
@@ -453,7 +496,7 @@ public:
             row(-2000, wall_total(), wall_impulse_);
     }
 
-    void report(const Simulation&, toml::table& m) override {
+    void report(const Simulation& sim, toml::table& m) override {
         toml::table blocks;
         double most = -1;
         int most_id = -1;
@@ -480,6 +523,11 @@ public:
             m.insert("max_block_displacement", most);
         }
         m.insert("peak_impact_force", peak_fluid_force_);
+        const auto kind = sim.store().kinds();
+        const auto pos = sim.store().positions();
+        metrics_.report(
+            *sys_, sim.store().size(), [&](std::size_t i) { return kind[i] == kFluid; },
+            [&](std::size_t i) { return pos[i]; }, m);
     }
 
 private:
@@ -525,6 +573,11 @@ private:
             t.fail("floor_friction", "must be >= 0");
         S.velocity = t.vec3("velocity", Vec3d::Zero());
         S.angular_velocity = t.vec3("angular_velocity", Vec3d::Zero());
+        S.cut_by_walls = t.boolean("cut_by_walls", false);
+        S.flow = t.vec3("flow_direction", Vec3d::UnitX());
+        if (!(S.flow.norm() > 0))
+            t.fail("flow_direction", "must be a non-zero vector (the direction of the flow)");
+        S.flow.normalize();
         for (const auto& o : sys_->structures)
             if (o.name == S.name)
                 t.fail("name", "'" + S.name + "' is used by another structure");
@@ -652,6 +705,7 @@ private:
         std::span<const std::int32_t> bid, slot;
         std::span<const Vec3d> arm;
         std::span<const Vec3f> normal;
+        std::span<const Vec3d> pos;
         const std::vector<Eigen::Matrix3d>& frames;
         double r2max;
         struct Acc {};
@@ -681,8 +735,18 @@ private:
                 cd.v = vk - (b.V + b.omega.cross(arm[l]));
             }
             // Touching, or about to (within kApproach dp, closing): the latter only limit dt.
-            if (!(cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0)))
+            // The sub-cycle keeps every pair within reach: it may touch within the step.
+            cd.active = cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0);
+            if (!cd.active && !m.subcycle_)
                 return;
+            if (m.subcycle_) {
+                cd.partner = l;
+                const Vec3d xl =
+                    cd.body < 0 ? pos[l] : Vec3d(m.sys_->bodies[cd.body].R + arm[l]);
+                if (cd.body >= 0)
+                    cd.partner_slot = static_cast<std::uint32_t>(slot[l]);
+                cd.shift = dx - ((a.R + arm[k]) - xl);
+            }
             const std::uint32_t s = slot[k];
             if (m.ncand_[s] >= kMaxContacts)
                 throw Error("blocks: particle " + std::to_string(id[k]) + " has more than " +
@@ -718,8 +782,37 @@ private:
         ContactKernel k{*this, c.read<std::uint8_t>(kind_),
                         // id is never written during a step (engine-owned, set at creation).
                         std::as_const(st).get<std::uint64_t>(id_), bid, slot, c.read<Vec3d>(arm_),
-                        c.read<Vec3f>(normal_), frames, 3.0 * dp_ * dp_ * (1 + 1e-9)};
+                        c.read<Vec3f>(normal_), c.read<Vec3d>(pos_), frames,
+                        3.0 * dp_ * dp_ * (1 + 1e-9)};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+        if (subcycle_) {
+            // The forces come in blocks.integrate's sub-steps; here only the limit that keeps
+            // the candidates valid: no block point travels more than kTravel dp in a step
+            // (v dt + a dt^2 / 2, with the latest acceleration and the spin's centripetal one).
+            double dtl = std::numeric_limits<double>::infinity();
+            for (const auto& b : sys_->bodies) {
+                const double w = b.omega.norm();
+                const double v = b.V.norm() + w * b.radius;
+                // At least gravity's: a block at rest may start to fall in this step.
+                const double a = std::max(b.A.norm(), gravity_.norm()) + w * w * b.radius;
+                const double d = kTravel * dp_;
+                if (a > 0)
+                    dtl = std::min(dtl, (std::sqrt(v * v + 2 * a * d) - v) / a);
+                else if (v > 0)
+                    dtl = std::min(dtl, d / v);
+            }
+            *limit_ = DtLimit{dtl / cfl_, 0};
+            return;
+        }
+        *limit_ = evaluate_contacts(corr ? 0.5 * dt : 0, dt, corr, own_id, bid);
+    }
+
+    /// Contact forces of the candidates that are active (into contact_force_, wall_contact_):
+    /// the tangential springs start from springs_ and advance h_force for the force; with
+    /// `keep` the springs advanced h_keep are stored back. Returns the contact time limit.
+    DtLimit evaluate_contacts(double h_force, double h_keep, bool keep_springs,
+                              std::span<const std::uint64_t> own_id,
+                              std::span<const std::int32_t> bid) {
 
         // Touching weight per pair of bodies (and body-wall): each contact gets the pair's
         // reduced mass divided by it, so a face of many contacts restitutes like one contact.
@@ -731,7 +824,7 @@ private:
                 for (int q = 0; q < ncand_[s]; ++q) {
                     const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
                     // Row A owns pairs with B > A and walls: written by this task only.
-                    if (cd.g.touching() && (cd.body < 0 || cd.body > int(A)))
+                    if (cd.active && cd.g.touching() && (cd.body < 0 || cd.body > int(A)))
                         neff_[neff_index(int(A), cd.body)] += cd.g.w;
                 }
         });
@@ -752,6 +845,8 @@ private:
                 int nkeep = 0;
                 for (int q = 0; q < ncand_[s]; ++q) {
                     const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    if (!cd.active)
+                        continue;
                     const ContactLaw& law =
                         cd.body < 0 ? sys_->wall_laws[a.structure]
                                     : sys_->laws[std::size_t(a.structure) * ns +
@@ -783,7 +878,7 @@ private:
                             break;
                         }
                     const auto cf =
-                        contact_force(law, cd.g, cd.v, mstar, xi, corr ? 0.5 * dt : 0, dt);
+                        contact_force(law, cd.g, cd.v, mstar, xi, h_force, h_keep);
                     Vec3d fc = cf.f;
                     if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure &&
                         !sys_->same_structure_contact_scale.empty())
@@ -791,13 +886,13 @@ private:
                     f += fc;
                     if (cd.body < 0)
                         fw += fc;
-                    if (corr)
+                    if (keep_springs)
                         keep[nkeep++] = {cd.partner_id, cf.xi};
                     const double v =
                         std::max(std::abs(vn), hertz_overlap_speed(mstar, law.kn, cd.g.delta));
                     take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, own_id[i]);
                 }
-                if (corr)
+                if (keep_springs)
                     nsprings_[s] = nkeep; // the springs of the step are committed here only
                 contact_force_[s] = f;
                 wall_contact_[s] = fw;
@@ -807,7 +902,7 @@ private:
         DtLimit lim;
         for (std::uint32_t s = 0; s < nslots_; ++s)
             take(lim, slot_limit_[s].dt, slot_limit_[s].id);
-        *limit_ = lim;
+        return lim;
     }
 
     /// Force of the walls on fluid and blocks in the latest half-step (with wall_force).
@@ -830,6 +925,7 @@ private:
         tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
             Body& b = sys_->bodies[bi];
             Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), Ff = Vec3d::Zero(), Fw = Vec3d::Zero();
+            Vec3d Tf = Vec3d::Zero();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
                 const Index i = index_[s];
                 const Vec3d fl = ff[i].cast<double>();
@@ -837,6 +933,7 @@ private:
                 F += f;
                 T += arm[i].cross(f);
                 Ff += fl;
+                Tf += arm[i].cross(fl);
                 Fw += wall_contact_[s];
             }
             // Other modules' forces on whole bodies (e.g. bonds), in registration order.
@@ -847,6 +944,7 @@ private:
             b.F = F;
             b.T = T;
             b.F_fluid = Ff;
+            b.T_fluid = Tf;
             b.F_wall = Fw;
         });
         if (wall_force_) {
@@ -871,46 +969,23 @@ private:
         const double dt = c.step().dt;
         // External loads at the time of the rates: t_n in the predictor, t_n+1/2 in the corrector.
         const double t_rates = c.step().time + (pred ? 0.0 : 0.5 * dt);
-        load_force_.assign(sys_->bodies.size(), Vec3d::Zero());
-        load_torque_.assign(sys_->bodies.size(), Vec3d::Zero());
-        for (const auto& l : loads_) {
-            const Body& b = sys_->bodies[l.body];
-            const Vec3d f = l.at(t_rates);
-            load_force_[l.body] += f;
-            load_torque_[l.body] += (b.q * l.offset).cross(f);
-        }
-        for (std::size_t bi = 0; bi < sys_->bodies.size(); ++bi) {
-            Body& b = sys_->bodies[bi];
-            const Vec3d A = (b.F + load_force_[bi]) / b.mass + gravity_;
-            const Vec3d T = b.T + load_torque_[bi];
-            if (pred) {
-                b.R_n = b.R;
-                b.V_n = b.V;
-                b.L_n = b.L;
-                b.q_n = b.q;
-                b.V = b.V_n + 0.5 * dt * A;
-                b.R = b.R_n + 0.5 * dt * b.V_n;
-                b.L = b.L_n + 0.5 * dt * T;
-                b.q = free_rotation(b.moments, b.q_n, b.L_n, 0.5 * dt);
-            } else {
-                b.V = b.V_n + dt * A;
-                b.R = b.R_n + 0.5 * dt * (b.V_n + b.V);
-                const Vec3d Lh = b.L_n + 0.5 * dt * T;
-                b.q = free_rotation(b.moments, b.q_n, Lh, dt);
-                b.L = Lh + 0.5 * dt * T;
-                b.A = A;
+        if (subcycle_)
+            subcycle(c, pred, dt);
+        else
+            advance_bodies(pred, dt, t_rates);
+        if (!pred)
+            for (auto& b : sys_->bodies) {
                 b.max_disp = std::max(b.max_disp, (b.R - b.R0).norm());
                 b.max_speed = std::max(b.max_speed, b.V.norm());
-                b.max_acc = std::max(b.max_acc, A.norm());
+                b.max_acc = std::max(b.max_acc, b.A.norm());
                 b.max_rot = std::max(b.max_rot, b.rotation_deg());
             }
-            b.omega = angular_velocity(b.moments, b.q, b.L);
-        }
         if (!pred) {
             Vec3d total = Vec3d::Zero();
             for (const auto& b : sys_->bodies)
                 total += b.F_fluid;
             peak_fluid_force_ = std::max(peak_fluid_force_, total.norm());
+            metrics_.update(*sys_, t_rates);
             if (wall_force_) {
                 // Impulse of the walls on fluid and blocks: the corrector's rates advance the
                 // step (symplectic), so dt times this half-step's forces.
@@ -947,6 +1022,309 @@ private:
             }
     }
 
+    /// The DEM sub-cycle of a half-step: from the step's start state n, m sub-steps of
+    /// tau = dt / (2m) to n+1/2 (predictor) or 2m sub-steps to n+1 (corrector), each a
+    /// predictor and a corrector of the bodies with contacts and the other force sources
+    /// evaluated at the sub-step's state and this half-step's fluid wrench held fixed. m comes
+    /// from the smallest contact or source limit of the previous step. Contact springs and the
+    /// sources' states chain through the sub-steps; only the corrector's are kept.
+    void subcycle(NodeContext& c, bool pred, double dt) {
+        auto& bodies = sys_->bodies;
+        // Where the block points were when the candidates were found (this half-step's start).
+        ref_.resize(nslots_);
+        travel_.assign(bodies.size(), 0.0);
+        tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t bi) {
+            const Body& b = bodies[bi];
+            const Eigen::Matrix3d Q = b.q.toRotationMatrix();
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
+                ref_[s] = b.R + Q * c.read<Vec3d>(offset_)[index_[s]];
+        });
+        if (dem_dt_ == 0) {
+            dem_dt_ = initial_contact_dt(*sim_);
+            for (const auto& w : sys_->wrench_sources)
+                dem_dt_ = std::min(dem_dt_, cfl_ * w.initial_limit());
+            log::info("blocks: DEM sub-cycle: blocks move in sub-steps of their contact and "
+                      "bond limits (first {:.3g} s) inside each fluid step",
+                      dem_dt_);
+        }
+        if (pred) {
+            step0_.resize(bodies.size());
+            for (std::size_t i = 0; i < bodies.size(); ++i)
+                step0_[i] = {bodies[i].R, bodies[i].V, bodies[i].L, bodies[i].q};
+            sub_steps_ = std::max(1L, static_cast<long>(std::ceil(0.5 * dt / dem_dt_ - 1e-9)));
+            next_dem_dt_ = std::numeric_limits<double>::infinity();
+        } else {
+            for (std::size_t i = 0; i < bodies.size(); ++i) {
+                Body& b = bodies[i];
+                b.R = step0_[i].R;
+                b.V = step0_[i].V;
+                b.L = step0_[i].L;
+                b.q = step0_[i].q;
+                b.omega = angular_velocity(b.moments, b.q, b.L);
+            }
+        }
+        const long m = pred ? sub_steps_ : 2 * sub_steps_;
+        const double tau = (pred ? 0.5 * dt : dt) / double(m);
+        const auto off = c.read<Vec3d>(offset_);
+        const auto pos = c.read<Vec3d>(pos_);
+        const auto normal = c.read<Vec3f>(normal_);
+        const auto bid = c.read<std::int32_t>(block_id_);
+        const auto own_id = std::as_const(c.store()).get<std::uint64_t>(id_);
+        saved_springs_ = springs_;
+        saved_nsprings_ = nsprings_;
+        for (auto& w : sys_->wrench_sources)
+            w.begin();
+        const double t0 = c.step().time;
+        for (long j = 0; j < m; ++j) {
+            const double tj = t0 + double(j) * tau;
+            for (const bool corr : {false, true}) {
+                refresh_candidates(off, pos, normal);
+                const DtLimit lim = evaluate_contacts(corr ? 0.5 * tau : 0, tau, corr, own_id, bid);
+                next_dem_dt_ = std::min(next_dem_dt_, cfl_ * lim.dt);
+                for (auto& w : sys_->wrench_sources)
+                    next_dem_dt_ = std::min(next_dem_dt_, cfl_ * w.substep(corr, tj + tau));
+                dem_wrench();
+                advance_bodies(!corr, tau, corr ? tj + 0.5 * tau : tj);
+            }
+        }
+        if (pred) {
+            springs_.swap(saved_springs_);
+            nsprings_.swap(saved_nsprings_);
+        } else if (std::isfinite(next_dem_dt_)) {
+            dem_dt_ = next_dem_dt_;
+        }
+        // The candidates were found at the half-step's start within sqrt(3) dp: a pair stays
+        // covered while neither point moved more than half of (sqrt(3) - 1) dp.
+        const double moved = *std::max_element(travel_.begin(), travel_.end());
+        if (moved > 0.5 * (std::sqrt(3.0) - 1) * dp_)
+            throw Error("blocks: a block point moved " + std::to_string(moved / dp_) +
+                        " dp within one step of the DEM sub-cycle, more than its contact "
+                        "candidates cover (0.37 dp): lower [sph] cfl");
+        for (auto& w : sys_->wrench_sources)
+            w.end(!pred);
+    }
+
+    /// Contact geometry and relative velocity of every candidate at the bodies' current state
+    /// (sub_arm_ per slot updated first).
+    void refresh_candidates(std::span<const Vec3d> off, std::span<const Vec3d> pos,
+                            std::span<const Vec3f> normal) {
+        auto& bodies = sys_->bodies;
+        for (std::size_t b = 0; b < bodies.size(); ++b)
+            frames_[b] = bodies[b].turn().toRotationMatrix();
+        tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t A) {
+            const Body& a = bodies[A];
+            const Eigen::Matrix3d Q = a.q.toRotationMatrix();
+            for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
+                sub_arm_[s] = Q * off[index_[s]];
+        });
+        tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t A) {
+            const Body& a = bodies[A];
+            for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s) {
+                const Vec3d xk = a.R + sub_arm_[s];
+                const Vec3d vk = a.V + a.omega.cross(sub_arm_[s]);
+                travel_[A] = std::max(travel_[A], (xk - ref_[s]).norm());
+                for (int q = 0; q < ncand_[s]; ++q) {
+                    Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    if (cd.body < 0) {
+                        cd.g = wall_contact(xk - pos[cd.partner] + cd.shift,
+                                            normal[cd.partner].cast<double>(), dp_);
+                        cd.v = vk;
+                    } else {
+                        const Body& b = bodies[cd.body];
+                        const Vec3d& arm_l = sub_arm_[cd.partner_slot];
+                        cd.g = block_contact(xk - (b.R + arm_l) + cd.shift,
+                                             frames_[std::min(int(A), cd.body)], dp_);
+                        cd.v = vk - (b.V + b.omega.cross(arm_l));
+                    }
+                    cd.active = cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0);
+                }
+            }
+        });
+    }
+
+    /// b.F, b.T of a sub-step: the frozen fluid wrench, the contacts (at sub_arm_) and the
+    /// sources, in slot and registration order.
+    void dem_wrench() {
+        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
+            Body& b = sys_->bodies[bi];
+            Vec3d F = b.F_fluid, T = b.T_fluid;
+            for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
+                F += contact_force_[s];
+                T += sub_arm_[s].cross(contact_force_[s]);
+            }
+            for (const auto& w : sys_->wrench_sources) {
+                F += (*w.force)[bi];
+                T += (*w.torque)[bi];
+            }
+            b.F = F;
+            b.T = T;
+        });
+    }
+
+    /// One predictor (half of h from the state at its start, saved as the _n values) or
+    /// corrector (h from the _n values) of every body, with the wrench b.F, b.T (without
+    /// gravity and loads) and the loads at t_rates.
+    void advance_bodies(bool pred, double h, double t_rates) {
+        load_force_.assign(sys_->bodies.size(), Vec3d::Zero());
+        load_torque_.assign(sys_->bodies.size(), Vec3d::Zero());
+        for (const auto& l : loads_) {
+            const Body& b = sys_->bodies[l.body];
+            const Vec3d f = l.at(t_rates);
+            load_force_[l.body] += f;
+            load_torque_[l.body] += (b.q * l.offset).cross(f);
+        }
+        for (std::size_t bi = 0; bi < sys_->bodies.size(); ++bi) {
+            Body& b = sys_->bodies[bi];
+            const Vec3d A = (b.F + load_force_[bi]) / b.mass + gravity_;
+            const Vec3d T = b.T + load_torque_[bi];
+            if (pred) {
+                b.R_n = b.R;
+                b.V_n = b.V;
+                b.L_n = b.L;
+                b.q_n = b.q;
+                b.V = b.V_n + 0.5 * h * A;
+                b.R = b.R_n + 0.5 * h * b.V_n;
+                b.L = b.L_n + 0.5 * h * T;
+                b.q = free_rotation(b.moments, b.q_n, b.L_n, 0.5 * h);
+            } else {
+                b.V = b.V_n + h * A;
+                b.R = b.R_n + 0.5 * h * (b.V_n + b.V);
+                const Vec3d Lh = b.L_n + 0.5 * h * T;
+                b.q = free_rotation(b.moments, b.q_n, Lh, h);
+                b.L = Lh + 0.5 * h * T;
+                b.A = A;
+            }
+            b.omega = angular_velocity(b.moments, b.q, b.L);
+        }
+    }
+
+    /// Wall and block particles within dp of the boxes of the given structures, in cells of dp.
+    using Grid = std::unordered_map<std::uint64_t, std::vector<Index>>;
+    std::uint64_t grid_key(const Simulation& sim, const Vec3d& x) const {
+        const Vec3d c = ((x - sim.domain().lo) / dp_).array().floor();
+        // 21 bits per axis: domains up to 2 million dp long.
+        auto u = [](double v) { return std::uint64_t(std::int64_t(v) & 0x1fffff); };
+        return u(c[0]) | (u(c[1]) << 21) | (u(c[2]) << 42);
+    }
+    Grid solid_grid(const Simulation& sim, bool only_cut) const {
+        const auto& st = sim.store();
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        Vec3d lo = Vec3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+        for (const auto& S : sys_->structures)
+            if (!only_cut || S.cut_by_walls) {
+                lo = lo.cwiseMin(S.lo - Vec3d::Constant(2 * dp_));
+                hi = hi.cwiseMax(S.hi + Vec3d::Constant(2 * dp_));
+            }
+        Grid grid;
+        for (Index i = 0; i < st.size(); ++i)
+            if ((kind[i] == kWall || (kind[i] == kBlock && !only_cut)) &&
+                (pos[i].array() >= lo.array()).all() && (pos[i].array() <= hi.array()).all())
+                grid[grid_key(sim, pos[i])].push_back(i);
+        return grid;
+    }
+    /// Calls f(j) for the particles of the grid in the 27 cells around x.
+    template <class F> void near(const Simulation& sim, const Grid& grid, const Vec3d& x, F f) const {
+        for (long dz = -1; dz <= 1; ++dz)
+            for (long dy = -1; dy <= 1; ++dy)
+                for (long dx = -1; dx <= 1; ++dx) {
+                    auto it = grid.find(grid_key(sim, x + dp_ * Vec3d(double(dx), double(dy), double(dz))));
+                    if (it != grid.end())
+                        for (Index j : it->second)
+                            f(j);
+                }
+    }
+
+    void cut_by_walls(Simulation& sim) {
+        bool any = false;
+        for (const auto& S : sys_->structures)
+            any |= S.cut_by_walls;
+        if (!any)
+            return;
+        const Grid walls = solid_grid(sim, true);
+        const auto& geometry = sim.shared<WallGeometry>("walls");
+        auto& st = sim.store();
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        const auto bid = st.get<std::int32_t>(block_id_);
+        const double lim2 = dp_ * dp_ * (1 - 1e-6);
+        std::vector<char> drop(st.size(), 0);
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind[i] == kBlock &&
+                sys_->structures[sys_->bodies[bid[i]].structure].cut_by_walls)
+            {
+                // In wall material (below a terrain surface: farther from its particles than
+                // dp when deeper than its layers) or closer than dp to a wall particle.
+                drop[i] = geometry.contains(pos[i], 0.0);
+                near(sim, walls, pos[i], [&](Index j) {
+                    drop[i] |= (pos[i] - pos[j]).squaredNorm() < lim2;
+                });
+            }
+        const std::size_t removed = sim.remove_particles([&](Index i) { return drop[i] != 0; });
+        // Slots again consecutive per body, in the old order.
+        const auto kind2 = st.kinds();
+        auto slot = st.get<std::int32_t>(slot_);
+        const auto bid2 = st.get<std::int32_t>(block_id_);
+        std::vector<std::pair<std::int32_t, Index>> order;
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind2[i] == kBlock)
+                order.push_back({slot[i], i});
+        std::sort(order.begin(), order.end());
+        std::vector<std::uint32_t> count(sys_->bodies.size(), 0);
+        for (std::size_t s = 0; s < order.size(); ++s) {
+            slot[order[s].second] = static_cast<std::int32_t>(s);
+            ++count[bid2[order[s].second]];
+        }
+        std::uint32_t next = 0;
+        for (std::size_t b = 0; b < sys_->bodies.size(); ++b) {
+            Body& body = sys_->bodies[b];
+            if (count[b] == 0)
+                throw Error(sim.config().file() + ": block " + std::to_string(b) + " (cell " +
+                            std::to_string(body.cell[0]) + ", " + std::to_string(body.cell[1]) +
+                            ", " + std::to_string(body.cell[2]) + ") of structure '" +
+                            sys_->structures[body.structure].name +
+                            "' lies entirely inside walls (cut_by_walls): change its split or box");
+            body.slot_begin = next;
+            next += count[b];
+            body.slot_end = next;
+        }
+        log::info("blocks: cut {} block particles closer than dp to walls (cut_by_walls)", removed);
+    }
+
+    /// Per slot: is the particle on its block's surface (a lattice neighbour missing)? Only
+    /// those can touch another body: the contact search skips the others.
+    void find_surface(const ParticleStore& st) {
+        const auto kind = st.kinds();
+        const auto pos = st.positions();
+        const auto slot = st.get<std::int32_t>(slot_);
+        const auto bid = st.get<std::int32_t>(block_id_);
+        std::vector<std::set<std::array<long, 3>>> lattice(sys_->bodies.size());
+        auto cell = [&](Index i) {
+            const Vec3d c = ((pos[i] - sys_->structures[sys_->bodies[bid[i]].structure].lo) / dp_)
+                                .array()
+                                .floor();
+            return std::array<long, 3>{long(c[0]), long(c[1]), long(c[2])};
+        };
+        std::size_t n = 0;
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind[i] == kBlock) {
+                lattice[bid[i]].insert(cell(i));
+                ++n;
+            }
+        surface_.assign(n, 0);
+        for (Index i = 0; i < st.size(); ++i)
+            if (kind[i] == kBlock) {
+                const auto c = cell(i);
+                const auto& mine = lattice[bid[i]];
+                for (int a = 0; a < 3 && !surface_[slot[i]]; ++a)
+                    for (long d : {-1L, 1L}) {
+                        auto o = c;
+                        o[a] += d;
+                        surface_[slot[i]] |= !mine.count(o);
+                    }
+            }
+    }
+
     /// Block particles closer than dp to a wall particle or to a particle of another block at
     /// t = 0 mean overlapping geometry (the contact would explode): an error naming both.
     void check_overlaps(const Simulation& sim) const {
@@ -954,45 +1332,26 @@ private:
         const auto kind = st.kinds();
         const auto pos = st.positions();
         const auto bid = st.get<std::int32_t>(block_id_);
-        const double cell = dp_;
-        auto key = [&](const Vec3d& x) {
-            const Vec3d c = ((x - sim.domain().lo) / cell).array().floor();
-            return std::array<long, 3>{long(c[0]), long(c[1]), long(c[2])};
-        };
-        std::map<std::array<long, 3>, std::vector<Index>> grid;
-        for (Index i = 0; i < st.size(); ++i)
-            if (kind[i] == kWall || kind[i] == kBlock)
-                grid[key(pos[i])].push_back(i);
+        const Grid grid = solid_grid(sim, false);
         const double lim2 = dp_ * dp_ * (1 - 1e-6);
-        for (const auto& [k, list] : grid)
-            for (Index i : list) {
-                if (kind[i] != kBlock)
-                    continue;
-                for (long dz = -1; dz <= 1; ++dz)
-                    for (long dy = -1; dy <= 1; ++dy)
-                        for (long dx = -1; dx <= 1; ++dx) {
-                            auto it = grid.find({k[0] + dx, k[1] + dy, k[2] + dz});
-                            if (it == grid.end())
-                                continue;
-                            for (Index j : it->second) {
-                                if (j == i || (kind[j] == kBlock && bid[j] == bid[i]))
-                                    continue;
-                                if ((pos[i] - pos[j]).squaredNorm() >= lim2)
-                                    continue;
-                                const auto& S = sys_->structures[sys_->bodies[bid[i]].structure];
-                                const std::string other =
-                                    kind[j] == kWall
-                                        ? std::string("a wall")
-                                        : "structure '" +
-                                              sys_->structures[sys_->bodies[bid[j]].structure]
-                                                  .name +
-                                              "'";
-                                throw Error(sim.config().file() + ": structure '" + S.name +
-                                            "' overlaps " + other +
-                                            " (particles closer than dp): move it clear");
-                            }
-                        }
-            }
+        for (Index i = 0; i < st.size(); ++i) {
+            if (kind[i] != kBlock)
+                continue;
+            near(sim, grid, pos[i], [&](Index j) {
+                if (j == i || (kind[j] == kBlock && bid[j] == bid[i]) ||
+                    (pos[i] - pos[j]).squaredNorm() >= lim2)
+                    return;
+                const auto& S = sys_->structures[sys_->bodies[bid[i]].structure];
+                const std::string other =
+                    kind[j] == kWall
+                        ? std::string("a wall")
+                        : "structure '" + sys_->structures[sys_->bodies[bid[j]].structure].name +
+                              "'";
+                throw Error(sim.config().file() + ": structure '" + S.name + "' overlaps " +
+                            other + " (particles closer than dp): move it clear" +
+                            (kind[j] == kWall ? " or set cut_by_walls = true" : ""));
+            });
+        }
     }
 
     Simulation* sim_ = nullptr;
@@ -1021,6 +1380,21 @@ private:
     DtLimit* limit_ = nullptr;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;
+    StructureMetrics metrics_;
+    // DEM sub-cycle.
+    struct State0 {
+        Vec3d R, V, L;
+        Quatd q;
+    };
+    bool subcycle_ = false;
+    double dem_dt_ = 0, next_dem_dt_ = 0; ///< sub-step limit (s)
+    long sub_steps_ = 1;                  ///< of the predictor; the corrector takes twice
+    std::vector<State0> step0_;
+    std::vector<Vec3d> sub_arm_; ///< per slot, Q d_k at the sub-step's state
+    std::vector<Vec3d> ref_;     ///< per slot, the point where the candidates were found
+    std::vector<double> travel_; ///< per body, the largest travel from ref_ in the sub-cycle
+    std::vector<Spring> saved_springs_;
+    std::vector<int> saved_nsprings_;
     CsvWriter blocks_csv_, forces_csv_;
     FieldId velocity_ = 0, rho_ = 0, pressure_ = 0, pos_ = 0, kind_ = 0, id_ = 0, block_id_ = 0,
             slot_ = 0, offset_ = 0, arm_ = 0, fluid_force_ = 0, normal_ = 0, viscosity_ = 0;

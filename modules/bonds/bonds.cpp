@@ -1,6 +1,6 @@
 // The bonds module (PHYSICS.md §5): elastic-plastic bonds between the constituent particles of
-// neighbouring blocks of one structure (and, as an option, between its bottom blocks and the
-// foundation), with strengths degraded by alpha. The law is in bond_law.hpp.
+// neighbouring blocks of one structure (and, as an option, between blocks and the walls they rest
+// on: the foundation), with strengths degraded by alpha. The law is in bond_law.hpp.
 //
 // Node:
 //   bonds.forces  (stage 30) every bond's force from the body table alone (positions and
@@ -124,7 +124,20 @@ public:
                     sys_->same_structure_contact_scale[k] = 1 - p_.alpha;
             return;
         }
-        sys_->wrench_sources.push_back({struct_res("bonds.wrench"), &force_, &torque_});
+        WrenchSource w{struct_res("bonds.wrench"), &force_, &torque_};
+        // The DEM sub-cycle's hooks: a working copy of the bond states chains the sub-steps.
+        w.begin = [this] { work_ = state_; };
+        w.substep = [this](bool corr, double t_end) {
+            if (bonds_.empty())
+                return std::numeric_limits<double>::infinity();
+            return update(work_, corr, t_end).dt;
+        };
+        w.end = [this](bool keep) {
+            if (keep)
+                state_.swap(work_);
+        };
+        w.initial_limit = [this] { return rest_dt() / cfl_; };
+        sys_->wrench_sources.push_back(std::move(w));
         limit_ = &sim.add_dt_limit("bond");
     }
 
@@ -192,11 +205,16 @@ public:
         }
         if (bonds_.empty())
             log::warn("bonds: no bonds were made (no two blocks of a bonded structure touch{})",
-                      to_foundation_ ? ", no bottom block sits on a wall" : "");
+                      to_foundation_ ? ", no block rests on a wall" : "");
     }
 
     double initial_dt(const Simulation&) const override {
-        // The limit of bonds at rest (bond_time: a Hertz bond counts as stiff as at its break).
+        // With the DEM sub-cycle the bonds limit its sub-steps, not the step.
+        return sys_->subcycle ? std::numeric_limits<double>::infinity() : rest_dt();
+    }
+
+    /// The limit of bonds at rest (bond_time: a Hertz bond counts as stiff as at its break).
+    double rest_dt() const {
         double dt = std::numeric_limits<double>::infinity();
         for (std::size_t i = 0; i < bonds_.size(); ++i)
             dt = std::min(dt, bond_time(params(bonds_[i]), 0, 0, bonds_[i].mstar) / kDivisor);
@@ -326,8 +344,9 @@ private:
                     b.b = B;
                     b.db = sys_->bodies[B].offset(pos[l]);
                 } else if (kind[l] == kWall) {
-                    // Foundation: walls below the particles of the structure's lowest blocks.
-                    if (!to_foundation_ || a.cell[2] != 0 || !(dx[2] > 0.5 * dp_))
+                    // Foundation: walls right below a block's particles (a dam keyed into terrain
+                    // rests on it with its upper lifts too; a side wall is never below).
+                    if (!to_foundation_ || !(dx[2] > 0.5 * dp_))
                         return;
                     b.b = -1;
                     b.db = pos[l];
@@ -364,9 +383,11 @@ private:
         return e;
     }
 
-    /// One bond's force in this half-step (into eval_, mid_, limits_); the corrector commits.
-    void evaluate(std::size_t i, bool corr, double t_end) {
-        BondState& s = state_[i];
+    /// One bond's force at the bodies' state (into eval_, mid_, limits_) from its state in
+    /// `states`; with `corr` the new state is written back there (the step's corrector commits;
+    /// the predictor's is a trial).
+    void evaluate(std::size_t i, std::vector<BondState>& states, bool corr, double t_end) {
+        BondState& s = states[i];
         if (s.broken != BreakMode::none) {
             eval_[i] = BondForce{};
             eval_[i].broken = s.broken;
@@ -408,13 +429,23 @@ private:
     void forces(NodeContext& c) {
         if (bonds_.empty())
             return;
+        if (sys_->subcycle) {
+            // blocks.integrate evaluates the bonds in its sub-steps (the hooks in configure).
+            *limit_ = DtLimit{};
+            return;
+        }
         const bool corr = c.phase() == Phase::corrector;
         const double dt = c.step().dt;
-        const double t_end = c.step().time + dt;
+        *limit_ = update(state_, corr, c.step().time + dt);
+    }
+
+    /// Every bond's force at the bodies' state, the wrench on each body (force_, torque_) and
+    /// the bonds' time-step limit.
+    DtLimit update(std::vector<BondState>& states, bool corr, double t_end) {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, bonds_.size(), 256),
                           [&](const auto& r) {
                               for (std::size_t i = r.begin(); i < r.end(); ++i)
-                                  evaluate(i, corr, t_end);
+                                  evaluate(i, states, corr, t_end);
                           });
         // Force and torque on each block, its bonds in bond order (no thread-count dependence).
         tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
@@ -453,7 +484,7 @@ private:
                     lim.id = bonds_[i].id_k;
                     break;
                 }
-        *limit_ = lim;
+        return lim;
     }
 
     struct Counts {
@@ -581,7 +612,7 @@ private:
     bool literal_ = false, to_foundation_ = false, first_logged_ = false;
     std::vector<char> bonded_; ///< per structure
     std::vector<Bond> bonds_;
-    std::vector<BondState> state_;
+    std::vector<BondState> state_, work_; ///< committed; the sub-cycle's working copy
     std::vector<BondForce> eval_; ///< this half-step's force per bond
     std::vector<Vec3d> mid_;
     std::vector<double> limits_;
