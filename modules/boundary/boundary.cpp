@@ -9,6 +9,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include <set>
+
 namespace sabo {
 namespace {
 
@@ -151,6 +153,7 @@ public:
         for (const auto& t : terrains_) {
             const std::size_t before = sim.store().size();
             long columns = 0, missing = 0;
+            std::set<std::array<long, 3>> cells;
             for (long j = 0; j < n[1]; ++j)
                 for (long i = 0; i < n[0]; ++i) {
                     const double x = d.lo[0] + (i + 0.5) * dp_, y = d.lo[1] + (j + 0.5) * dp_;
@@ -162,19 +165,42 @@ public:
                     }
                     const double depth =
                         t.layers * dp_ * std::sqrt(1 + g->first * g->first + g->second * g->second);
-                    const Vec3d nrm = Vec3d(-g->first, -g->second, 1.0).normalized();
                     // Lattice levels z_k in (zs - depth, zs].
                     const long k1 = static_cast<long>(std::floor((*zs - d.lo[2]) / dp_ - 0.5));
                     const long k0 =
                         static_cast<long>(std::floor((*zs - depth - d.lo[2]) / dp_ - 0.5)) + 1;
                     bool any = false;
                     for (long k = std::max(k0, 0L); k <= std::min(k1, n[2] - 1); ++k) {
-                        add(sim, Vec3d(x, y, d.lo[2] + (k + 0.5) * dp_), nrm);
+                        cells.insert({i, j, k});
+                        add(sim, Vec3d(x, y, d.lo[2] + (k + 0.5) * dp_), Vec3d::UnitZ());
                         any = true;
                     }
                     columns += any;
                 }
             const std::size_t made = sim.store().size() - before;
+            // The surface a block meets is the staircase of the particles' lattice cells: each
+            // particle's normal is the sum of the unit normals of its cell faces open to the
+            // air (a lattice neighbour that is neither terrain nor under the surface), as on a
+            // tank's edges, so that a block resting on a step touches it at dp (the cube rule
+            // of the contact law); a buried particle keeps +z.
+            auto normal = sim.store().get<Vec3f>(normal_);
+            const auto pos = sim.store().positions();
+            for (std::size_t p = before; p < sim.store().size(); ++p) {
+                const Vec3d c = ((pos[p] - d.lo) / dp_).array() - 0.5;
+                const std::array<long, 3> at{std::lround(c[0]), std::lround(c[1]),
+                                             std::lround(c[2])};
+                Vec3d nrm = Vec3d::Zero();
+                for (int a = 0; a < 3; ++a)
+                    for (long side : {-1L, 1L}) {
+                        auto o = at;
+                        o[a] += side;
+                        const Vec3d xo = pos[p] + double(side) * dp_ * Vec3d::Unit(a);
+                        const auto zo = t.z(xo[0], xo[1]);
+                        if (!cells.count(o) && zo && xo[2] > *zo)
+                            nrm[a] += double(side);
+                    }
+                normal[p] = (nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ()).cast<float>();
+            }
             if (made == 0)
                 throw Error(sim.config().file() + ": '" + t.where +
                             "' makes no particle: the grid does not overlap the domain (check "
