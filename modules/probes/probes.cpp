@@ -1,12 +1,15 @@
 // Gauges declared in the case ([[probe]]), sampled between steps into probes.csv:
 // height (free-surface elevation over a point), pressure and velocity (kernel-interpolated at a
 // point), front (farthest fluid particle near the floor along an axis), profile (mean fluid
-// velocity component in bins along an axis, e.g. across a channel).
+// velocity component in bins along an axis, e.g. across a channel), force (the fluid's force on
+// a structure of the blocks module, read from its shared BlockSystem).
+#include "blocks/block_system.hpp"
 #include "module/registry.hpp"
 #include "neighbor/kernel.hpp"
 #include "runtime/simulation.hpp"
 
 #include <cstdio>
+#include <map>
 
 namespace sabo {
 namespace {
@@ -19,6 +22,8 @@ struct Probe {
     int component = 0;       // profile: velocity component
     double from = 0, to = 0; // profile: binned range on `axis`
     int bins = 0;
+    std::string structure; // force: its name, and its index once resolved
+    int structure_index = -1;
     double max_value = -std::numeric_limits<double>::infinity();
 };
 
@@ -38,7 +43,8 @@ public:
         for (auto& s : root.tables("probe")) {
             Probe p;
             p.name = s.string("name");
-            p.type = s.choice("type", {"height", "pressure", "velocity", "front", "profile"});
+            p.type =
+                s.choice("type", {"height", "pressure", "velocity", "front", "profile", "force"});
             if (p.type == "profile") {
                 p.axis = s.choice("axis", {"x", "y", "z"}, "z")[0] - 'x';
                 p.component = s.choice("component", {"x", "y", "z"}, "x")[0] - 'x';
@@ -50,6 +56,9 @@ public:
                 if (bins < 1 || bins > 100000)
                     s.fail("bins", "must be in [1, 100000]");
                 p.bins = static_cast<int>(bins);
+            } else if (p.type == "force") {
+                p.structure = s.string("structure");
+                where_[p.name] = s.where("structure");
             } else if (p.type == "front") {
                 const auto ax = s.choice("axis", {"x", "y", "z"}, "x");
                 p.axis = ax[0] - 'x';
@@ -63,6 +72,20 @@ public:
                     s.fail("name", "'" + p.name + "' is used by another probe");
             probes_.push_back(p);
         }
+    }
+
+    void initialize(Simulation& sim) override {
+        // Structures exist once every module is configured, whatever the order of the modules.
+        for (auto& p : probes_)
+            if (p.type == "force") {
+                const auto& sys = sim.shared<BlockSystem>("blocks");
+                p.structure_index = sys.find(p.structure);
+                if (p.structure_index < 0)
+                    throw Error(where_[p.name] + ": probe '" + p.name +
+                                "' names structure '" + p.structure +
+                                "', which is no [[structure]] (force probes need the blocks module)");
+                blocks_ = &sys;
+            }
     }
 
     void sample(Simulation& sim) override {
@@ -79,6 +102,9 @@ public:
                     cols.push_back(p.name + "_front_m");
                 if (p.type == "velocity")
                     for (const char* c : {"_vx_m_s", "_vy_m_s", "_vz_m_s"})
+                        cols.push_back(p.name + c);
+                if (p.type == "force")
+                    for (const char* c : {"_fx_N", "_fy_N", "_fz_N"})
                         cols.push_back(p.name + c);
                 if (p.type == "profile")
                     for (int b = 0; b < p.bins; ++b) {
@@ -122,6 +148,17 @@ public:
                     if (cnt[b])
                         p.max_value = std::max(p.max_value, row.back());
                 }
+                continue;
+            }
+            if (p.type == "force") {
+                // The fluid force of the latest half-step on the structure's blocks.
+                Vec3d f = Vec3d::Zero();
+                for (const auto& b : blocks_->bodies)
+                    if (b.structure == p.structure_index)
+                        f += b.F_fluid;
+                for (int c = 0; c < 3; ++c)
+                    row.push_back(f[c]);
+                p.max_value = std::max(p.max_value, f.norm());
                 continue;
             }
             if (p.type == "front") {
@@ -188,6 +225,8 @@ public:
 
 private:
     std::vector<Probe> probes_;
+    std::map<std::string, std::string> where_; ///< force probes: file:line of their structure key
+    const BlockSystem* blocks_ = nullptr;
     CsvWriter csv_;
     WendlandC2 kernel_;
     double dp_ = 0, mass_ = 1;
