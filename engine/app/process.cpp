@@ -3,6 +3,7 @@
 
 #include "core/error.hpp"
 
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -19,18 +20,25 @@ int run_child(const std::vector<std::string>& args, const std::filesystem::path&
         argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
     std::fflush(nullptr);
+    // The log is opened before the fork: the child of a multithreaded process may only make
+    // async-signal-safe calls (dup2, execvp) before exec.
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     const pid_t pid = fork();
-    if (pid < 0)
+    if (pid < 0) {
+        if (fd >= 0)
+            ::close(fd);
         throw Error("cannot start '" + args[0] + "': fork failed");
+    }
     if (pid == 0) {
-        FILE* f = std::fopen(log.c_str(), "w");
-        if (f) {
-            dup2(fileno(f), 1);
-            dup2(fileno(f), 2);
+        if (fd >= 0) {
+            dup2(fd, 1); // dup2's copies do not keep O_CLOEXEC
+            dup2(fd, 2);
         }
         execvp(argv[0], argv.data());
         _exit(127);
     }
+    if (fd >= 0)
+        ::close(fd);
     int status = 0;
     if (waitpid(pid, &status, 0) < 0)
         throw Error("waitpid failed for '" + args[0] + "'");

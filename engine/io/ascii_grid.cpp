@@ -94,9 +94,8 @@ AsciiGrid AsciiGrid::parse(const std::string& text, const std::string& name) {
             char* end = nullptr;
             const double x = std::strtod(v.c_str(), &end);
             if (end == v.c_str() || *end != '\0' || !std::isfinite(x))
-                throw Error(name + ": value '" + v + "' (row " +
-                            std::to_string(g.nrows_ - r) + ", column " + std::to_string(c + 1) +
-                            ") is not a number");
+                throw Error(name + ": value '" + v + "' (row " + std::to_string(g.nrows_ - r) +
+                            ", column " + std::to_string(c + 1) + ") is not a number");
             g.z_[std::size_t(r * g.ncols_ + c)] = x;
             if (!g.nodata_ || x != *g.nodata_) {
                 g.zmin_ = std::min(g.zmin_, x);

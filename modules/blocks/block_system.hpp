@@ -26,8 +26,8 @@ struct Structure {
     double restitution = 0.5, floor_restitution = 0.5;
     double friction = 0.5, floor_friction = 0.5;
     Vec3d velocity = Vec3d::Zero(), angular_velocity = Vec3d::Zero();
-    bool cut_by_walls = false;   ///< particles within dp of walls removed at set-up
-    Vec3d flow = Vec3d::UnitX(); ///< unit direction of the flow it stands in (its upstream side)
+    bool cut_by_walls = false;      ///< particles within dp of walls removed at set-up
+    Vec3d flow = Vec3d::UnitX();    ///< unit direction of the flow it stands in (its upstream side)
     int first_body = 0, bodies = 0; ///< its blocks are bodies [first_body, first_body + bodies)
 };
 
@@ -87,6 +87,8 @@ struct WrenchSource {
     std::function<double(bool corrector, double t_end)> substep;
     std::function<void(bool keep)> end;
     std::function<double()> initial_limit;
+    /// The resource of the state the hooks change (blocks.integrate declares it written).
+    std::string state;
 };
 
 struct BlockSystem {

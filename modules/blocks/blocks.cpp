@@ -30,10 +30,10 @@
 #include <tbb/parallel_reduce.h>
 
 #include <map>
-#include <set>
-#include <unordered_map>
 #include <numbers>
 #include <optional>
+#include <set>
+#include <unordered_map>
 
 namespace sabo {
 namespace {
@@ -72,7 +72,7 @@ struct Candidate {
     ContactGeometry g;
     Vec3d v; ///< v_k - v_l
     // For the DEM sub-cycle, which re-evaluates the pair at each sub-step's body state:
-    Index partner = 0;          ///< store index of l (a wall particle's position is fixed)
+    Index partner = 0; ///< store index of l (a wall particle's position is fixed)
     std::uint32_t partner_slot = 0;
     Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - x_l + shift
     bool active = true;          ///< touching, or closing within kApproach dp
@@ -246,11 +246,14 @@ public:
                                    .writes(field_res("block_arm"));
         if (sys_ && sys_->subcycle) {
             // The sub-cycle evaluates the contacts and the other sources itself.
-            integrate_node.reads(struct_res("blocks.contacts"))
+            integrate_node.writes(struct_res("blocks.contacts"))
                 .reads(field_res("block_id"))
                 .reads(field_res("wall_normal"));
-            for (const auto& w : sys_->wrench_sources)
+            for (const auto& w : sys_->wrench_sources) {
                 integrate_node.writes(w.resource);
+                if (!w.state.empty())
+                    integrate_node.writes(w.state);
+            }
         }
         integrate_node.body = [this](NodeContext& c) { integrate(c); };
     }
@@ -394,6 +397,7 @@ public:
                     throw Error("blocks: [blocks] subcycle = true, but the force source '" +
                                 w.resource + "' cannot be evaluated in sub-steps");
             sub_arm_.assign(nslots_, Vec3d::Zero());
+            wall_mean_.assign(sys_->bodies.size(), Vec3d::Zero());
             dem_dt_ = 0; // set at the first sub-cycle, once every source is initialised
         }
         for (std::size_t s = 0; s < sys_->structures.size(); ++s) {
@@ -410,7 +414,27 @@ public:
     }
 
     double initial_dt(const Simulation& sim) const override {
-        return subcycle_ ? std::numeric_limits<double>::infinity() : initial_contact_dt(sim);
+        return subcycle_ ? cfl_travel_dt() * cfl_ : initial_contact_dt(sim);
+    }
+
+    /// With the sub-cycle, the step limit that keeps the contact candidates valid: no block
+    /// point travels more than kTravel dp in a step (v dt + a dt^2 / 2, with the latest
+    /// acceleration, at least gravity's, and the spin's centripetal one), divided by C_CFL.
+    double cfl_travel_dt() const {
+        double dtl = std::numeric_limits<double>::infinity();
+        for (const auto& b : sys_->bodies) {
+            const Structure& S = sys_->structures[b.structure];
+            const Vec3d V = b.mass > 0 ? b.V : S.velocity;
+            const double w = b.mass > 0 ? b.omega.norm() : S.angular_velocity.norm();
+            const double v = V.norm() + w * b.radius;
+            const double a = std::max(b.A.norm(), gravity_.norm()) + w * w * b.radius;
+            const double d = kTravel * dp_;
+            if (a > 0)
+                dtl = std::min(dtl, (std::sqrt(v * v + 2 * a * d) - v) / a);
+            else if (v > 0)
+                dtl = std::min(dtl, d / v);
+        }
+        return dtl / cfl_;
     }
 
     double initial_contact_dt(const Simulation&) const {
@@ -523,6 +547,9 @@ public:
             m.insert("max_block_displacement", most);
         }
         m.insert("peak_impact_force", peak_fluid_force_);
+        if (subcycle_)
+            m.insert("dem_substeps", std::int64_t(substeps_run_)); // predictors' and correctors'
+
         const auto kind = sim.store().kinds();
         const auto pos = sim.store().positions();
         metrics_.report(
@@ -741,8 +768,7 @@ private:
                 return;
             if (m.subcycle_) {
                 cd.partner = l;
-                const Vec3d xl =
-                    cd.body < 0 ? pos[l] : Vec3d(m.sys_->bodies[cd.body].R + arm[l]);
+                const Vec3d xl = cd.body < 0 ? pos[l] : Vec3d(m.sys_->bodies[cd.body].R + arm[l]);
                 if (cd.body >= 0)
                     cd.partner_slot = static_cast<std::uint32_t>(slot[l]);
                 cd.shift = dx - ((a.R + arm[k]) - xl);
@@ -786,22 +812,8 @@ private:
                         3.0 * dp_ * dp_ * (1 + 1e-9)};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
         if (subcycle_) {
-            // The forces come in blocks.integrate's sub-steps; here only the limit that keeps
-            // the candidates valid: no block point travels more than kTravel dp in a step
-            // (v dt + a dt^2 / 2, with the latest acceleration and the spin's centripetal one).
-            double dtl = std::numeric_limits<double>::infinity();
-            for (const auto& b : sys_->bodies) {
-                const double w = b.omega.norm();
-                const double v = b.V.norm() + w * b.radius;
-                // At least gravity's: a block at rest may start to fall in this step.
-                const double a = std::max(b.A.norm(), gravity_.norm()) + w * w * b.radius;
-                const double d = kTravel * dp_;
-                if (a > 0)
-                    dtl = std::min(dtl, (std::sqrt(v * v + 2 * a * d) - v) / a);
-                else if (v > 0)
-                    dtl = std::min(dtl, d / v);
-            }
-            *limit_ = DtLimit{dtl / cfl_, 0};
+            // The forces come in blocks.integrate's sub-steps; here only the travel limit.
+            *limit_ = DtLimit{cfl_travel_dt(), 0};
             return;
         }
         *limit_ = evaluate_contacts(corr ? 0.5 * dt : 0, dt, corr, own_id, bid);
@@ -877,8 +889,7 @@ private:
                             xi = tangent_spring(old[o].xi, cd.g.n);
                             break;
                         }
-                    const auto cf =
-                        contact_force(law, cd.g, cd.v, mstar, xi, h_force, h_keep);
+                    const auto cf = contact_force(law, cd.g, cd.v, mstar, xi, h_force, h_keep);
                     Vec3d fc = cf.f;
                     if (cd.body >= 0 && sys_->bodies[cd.body].structure == a.structure &&
                         !sys_->same_structure_contact_scale.empty())
@@ -945,7 +956,8 @@ private:
             b.T = T;
             b.F_fluid = Ff;
             b.T_fluid = Tf;
-            b.F_wall = Fw;
+            if (!subcycle_)
+                b.F_wall = Fw; // the sub-cycle sets its mean over the sub-steps
         });
         if (wall_force_) {
             const auto kind = c.read<std::uint8_t>(kind_);
@@ -1033,11 +1045,12 @@ private:
         // Where the block points were when the candidates were found (this half-step's start).
         ref_.resize(nslots_);
         travel_.assign(bodies.size(), 0.0);
+        const auto off = c.read<Vec3d>(offset_);
         tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t bi) {
             const Body& b = bodies[bi];
             const Eigen::Matrix3d Q = b.q.toRotationMatrix();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
-                ref_[s] = b.R + Q * c.read<Vec3d>(offset_)[index_[s]];
+                ref_[s] = b.R + Q * off[index_[s]];
         });
         if (dem_dt_ == 0) {
             dem_dt_ = initial_contact_dt(*sim_);
@@ -1063,9 +1076,6 @@ private:
                 b.omega = angular_velocity(b.moments, b.q, b.L);
             }
         }
-        const long m = pred ? sub_steps_ : 2 * sub_steps_;
-        const double tau = (pred ? 0.5 * dt : dt) / double(m);
-        const auto off = c.read<Vec3d>(offset_);
         const auto pos = c.read<Vec3d>(pos_);
         const auto normal = c.read<Vec3f>(normal_);
         const auto bid = c.read<std::int32_t>(block_id_);
@@ -1074,24 +1084,41 @@ private:
         saved_nsprings_ = nsprings_;
         for (auto& w : sys_->wrench_sources)
             w.begin();
+        // m sub-steps over the half-step's duration; a sub-step whose own limit is shorter (an
+        // impact begins) re-divides what is left of it.
+        const double duration = pred ? 0.5 * dt : dt;
+        long left = pred ? sub_steps_ : 2 * sub_steps_;
+        double tau = duration / double(left), done = 0;
         const double t0 = c.step().time;
-        for (long j = 0; j < m; ++j) {
-            const double tj = t0 + double(j) * tau;
+        std::fill(wall_mean_.begin(), wall_mean_.end(), Vec3d::Zero());
+        while (left > 0) {
+            double limit = std::numeric_limits<double>::infinity();
             for (const bool corr : {false, true}) {
                 refresh_candidates(off, pos, normal);
                 const DtLimit lim = evaluate_contacts(corr ? 0.5 * tau : 0, tau, corr, own_id, bid);
-                next_dem_dt_ = std::min(next_dem_dt_, cfl_ * lim.dt);
+                limit = std::min(limit, cfl_ * lim.dt);
                 for (auto& w : sys_->wrench_sources)
-                    next_dem_dt_ = std::min(next_dem_dt_, cfl_ * w.substep(corr, tj + tau));
-                dem_wrench();
-                advance_bodies(!corr, tau, corr ? tj + 0.5 * tau : tj);
+                    limit = std::min(limit, cfl_ * w.substep(corr, t0 + done + tau));
+                dem_wrench(corr ? tau / duration : 0.0);
+                advance_bodies(!corr, tau, t0 + done + (corr ? 0.5 * tau : 0.0));
             }
+            next_dem_dt_ = std::min(next_dem_dt_, limit);
+            done += tau;
+            --left;
+            if (left > 0 && limit < tau) {
+                left = static_cast<long>(std::ceil((duration - done) / limit - 1e-9));
+                tau = (duration - done) / double(left);
+            }
+            substeps_run_ += 1;
         }
         if (pred) {
             springs_.swap(saved_springs_);
             nsprings_.swap(saved_nsprings_);
-        } else if (std::isfinite(next_dem_dt_)) {
-            dem_dt_ = next_dem_dt_;
+        } else {
+            if (std::isfinite(next_dem_dt_))
+                dem_dt_ = next_dem_dt_;
+            for (std::size_t bi = 0; bi < bodies.size(); ++bi)
+                bodies[bi].F_wall = wall_mean_[bi];
         }
         // The candidates were found at the half-step's start within sqrt(3) dp: a pair stays
         // covered while neither point moved more than half of (sqrt(3) - 1) dp.
@@ -1144,14 +1171,18 @@ private:
 
     /// b.F, b.T of a sub-step: the frozen fluid wrench, the contacts (at sub_arm_) and the
     /// sources, in slot and registration order.
-    void dem_wrench() {
+    /// `share`: this sub-step's share of the half-step, weighting its wall contact force into
+    /// the half-step's mean (F_wall, for forces.csv's wall row).
+    void dem_wrench(double share) {
         tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
             Body& b = sys_->bodies[bi];
-            Vec3d F = b.F_fluid, T = b.T_fluid;
+            Vec3d F = b.F_fluid, T = b.T_fluid, Fw = Vec3d::Zero();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
                 F += contact_force_[s];
                 T += sub_arm_[s].cross(contact_force_[s]);
+                Fw += wall_contact_[s];
             }
+            wall_mean_[bi] += share * Fw;
             for (const auto& w : sys_->wrench_sources) {
                 F += (*w.force)[bi];
                 T += (*w.torque)[bi];
@@ -1200,10 +1231,14 @@ private:
 
     /// Wall and block particles within dp of the boxes of the given structures, in cells of dp.
     using Grid = std::unordered_map<std::uint64_t, std::vector<Index>>;
-    std::uint64_t grid_key(const Simulation& sim, const Vec3d& x) const {
+    using Cell = std::array<std::int64_t, 3>;
+    Cell grid_cell(const Simulation& sim, const Vec3d& x) const {
         const Vec3d c = ((x - sim.domain().lo) / dp_).array().floor();
+        return {std::int64_t(c[0]), std::int64_t(c[1]), std::int64_t(c[2])};
+    }
+    static std::uint64_t grid_key(const Cell& c) {
         // 21 bits per axis: domains up to 2 million dp long.
-        auto u = [](double v) { return std::uint64_t(std::int64_t(v) & 0x1fffff); };
+        auto u = [](std::int64_t v) { return std::uint64_t(v) & 0x1fffff; };
         return u(c[0]) | (u(c[1]) << 21) | (u(c[2]) << 42);
     }
     Grid solid_grid(const Simulation& sim, bool only_cut) const {
@@ -1220,15 +1255,17 @@ private:
         for (Index i = 0; i < st.size(); ++i)
             if ((kind[i] == kWall || (kind[i] == kBlock && !only_cut)) &&
                 (pos[i].array() >= lo.array()).all() && (pos[i].array() <= hi.array()).all())
-                grid[grid_key(sim, pos[i])].push_back(i);
+                grid[grid_key(grid_cell(sim, pos[i]))].push_back(i);
         return grid;
     }
     /// Calls f(j) for the particles of the grid in the 27 cells around x.
-    template <class F> void near(const Simulation& sim, const Grid& grid, const Vec3d& x, F f) const {
-        for (long dz = -1; dz <= 1; ++dz)
-            for (long dy = -1; dy <= 1; ++dy)
-                for (long dx = -1; dx <= 1; ++dx) {
-                    auto it = grid.find(grid_key(sim, x + dp_ * Vec3d(double(dx), double(dy), double(dz))));
+    template <class F>
+    void near(const Simulation& sim, const Grid& grid, const Vec3d& x, F f) const {
+        const Cell c = grid_cell(sim, x);
+        for (std::int64_t dz = -1; dz <= 1; ++dz)
+            for (std::int64_t dy = -1; dy <= 1; ++dy)
+                for (std::int64_t dx = -1; dx <= 1; ++dx) {
+                    auto it = grid.find(grid_key({c[0] + dx, c[1] + dy, c[2] + dz}));
                     if (it != grid.end())
                         for (Index j : it->second)
                             f(j);
@@ -1251,14 +1288,12 @@ private:
         std::vector<char> drop(st.size(), 0);
         for (Index i = 0; i < st.size(); ++i)
             if (kind[i] == kBlock &&
-                sys_->structures[sys_->bodies[bid[i]].structure].cut_by_walls)
-            {
+                sys_->structures[sys_->bodies[bid[i]].structure].cut_by_walls) {
                 // In wall material (below a terrain surface: farther from its particles than
                 // dp when deeper than its layers) or closer than dp to a wall particle.
                 drop[i] = geometry.contains(pos[i], 0.0);
-                near(sim, walls, pos[i], [&](Index j) {
-                    drop[i] |= (pos[i] - pos[j]).squaredNorm() < lim2;
-                });
+                near(sim, walls, pos[i],
+                     [&](Index j) { drop[i] |= (pos[i] - pos[j]).squaredNorm() < lim2; });
             }
         const std::size_t removed = sim.remove_particles([&](Index i) { return drop[i] != 0; });
         // Slots again consecutive per body, in the old order.
@@ -1347,8 +1382,8 @@ private:
                         ? std::string("a wall")
                         : "structure '" + sys_->structures[sys_->bodies[bid[j]].structure].name +
                               "'";
-                throw Error(sim.config().file() + ": structure '" + S.name + "' overlaps " +
-                            other + " (particles closer than dp): move it clear" +
+                throw Error(sim.config().file() + ": structure '" + S.name + "' overlaps " + other +
+                            " (particles closer than dp): move it clear" +
                             (kind[j] == kWall ? " or set cut_by_walls = true" : ""));
             });
         }
@@ -1390,8 +1425,10 @@ private:
     double dem_dt_ = 0, next_dem_dt_ = 0; ///< sub-step limit (s)
     long sub_steps_ = 1;                  ///< of the predictor; the corrector takes twice
     std::vector<State0> step0_;
-    std::vector<Vec3d> sub_arm_; ///< per slot, Q d_k at the sub-step's state
-    std::vector<Vec3d> ref_;     ///< per slot, the point where the candidates were found
+    std::vector<Vec3d> sub_arm_;   ///< per slot, Q d_k at the sub-step's state
+    std::vector<Vec3d> ref_;       ///< per slot, the point where the candidates were found
+    std::vector<Vec3d> wall_mean_; ///< per body, the corrector's mean wall contact force
+    std::uint64_t substeps_run_ = 0;
     std::vector<double> travel_; ///< per body, the largest travel from ref_ in the sub-cycle
     std::vector<Spring> saved_springs_;
     std::vector<int> saved_nsprings_;

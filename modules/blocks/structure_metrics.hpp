@@ -1,6 +1,7 @@
 // What a hazard engineer asks of a structure under a debris flow, tracked over the run by the
 // blocks module and written to run.json "metrics" (DESIGN.md "Outputs"):
-// - front arrival: the first time the fluid pushes on the structure (a non-zero fluid force);
+// - front arrival: the first time the fluid's force on the structure reaches 1 % of its peak
+//   (a splash that merely touches it does not count);
 // - peak fluid force on the structure and when it happened;
 // - deformation: how far the blocks moved relative to each other. For each pair of blocks that
 //   are neighbours in the structure's split grid, the centre of one seen from the other's body
@@ -24,6 +25,8 @@ namespace sabo {
 
 class StructureMetrics {
 public:
+    static constexpr double kArrival = 0.01; ///< front arrival: |F| reaches this share of its peak
+
     /// After the bodies have their initial state. initial_fluid: fluid particles at t = 0.
     void initialize(const BlockSystem& sys, std::size_t initial_fluid) {
         initial_fluid_ = initial_fluid;
@@ -56,8 +59,10 @@ public:
         for (std::size_t s = 0; s < per_.size(); ++s) {
             auto& m = per_[s];
             const double f = force[s].norm();
-            if (f > 0 && std::isnan(m.arrival))
-                m.arrival = t_rates;
+            // The rising part of the history: a later force can only raise the peak, so the
+            // arrival is among the times at which the force was a new high.
+            if (f > m.peak_force)
+                m.rises.push_back({t_rates, f});
             if (f > m.peak_force) {
                 m.peak_force = f;
                 m.peak_time = t_rates;
@@ -88,10 +93,16 @@ public:
                           {"retained_volume_fraction",
                            initial_fluid_ ? double(upstream) / double(initial_fluid_) : 0.0},
                           {"flow_direction", toml::array{S.flow[0], S.flow[1], S.flow[2]}}};
-            if (!std::isnan(m.arrival)) {
-                t.insert("front_arrival_time", m.arrival);
+            if (m.peak_force > 0) {
+                double first = m.peak_time;
+                for (const auto& [tr, f] : m.rises)
+                    if (f >= kArrival * m.peak_force) {
+                        first = tr;
+                        break;
+                    }
+                t.insert("front_arrival_time", first);
                 t.insert("peak_fluid_force_time", m.peak_time);
-                arrival = std::min(arrival, m.arrival);
+                arrival = std::min(arrival, first);
             }
             deformation = std::max(deformation, m.max_deformation);
             if (s == 0)
@@ -114,8 +125,8 @@ private:
     };
     struct PerStructure {
         double plane = 0; ///< flow . x of the structure's most upstream point
-        double arrival = std::numeric_limits<double>::quiet_NaN();
         double peak_force = 0, peak_time = 0, max_deformation = 0;
+        std::vector<std::pair<double, double>> rises; ///< (t, |F|) at each new high of |F|
         std::vector<Pair> pairs;
     };
 

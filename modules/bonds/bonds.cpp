@@ -137,6 +137,7 @@ public:
                 state_.swap(work_);
         };
         w.initial_limit = [this] { return rest_dt() / cfl_; };
+        w.state = struct_res("bonds.state");
         sys_->wrench_sources.push_back(std::move(w));
         limit_ = &sim.add_dt_limit("bond");
     }
@@ -613,7 +614,7 @@ private:
     std::vector<char> bonded_; ///< per structure
     std::vector<Bond> bonds_;
     std::vector<BondState> state_, work_; ///< committed; the sub-cycle's working copy
-    std::vector<BondForce> eval_; ///< this half-step's force per bond
+    std::vector<BondForce> eval_;         ///< this half-step's force per bond
     std::vector<Vec3d> mid_;
     std::vector<double> limits_;
     std::vector<std::uint32_t> by_body_begin_;

@@ -53,6 +53,7 @@ public:
         dp_ = sim.param("dp");
         rho0_ = sim.param("rho0");
         periodic_ = sim.domain().periodic;
+        domain_lo_ = sim.domain().lo;
         static const std::vector<std::string> kFaces = {"x-", "x+", "y-", "y+", "z-", "z+"};
         for (auto& t : b.tables("tank")) {
             Shape s{Shape::tank,
@@ -141,9 +142,21 @@ public:
         make_terrains(sim);
     }
 
+    /// z of the top terrain particle of the domain lattice column that holds (x, y).
+    std::optional<double> top_particle(const Terrain& t, const Vec3d& x) const {
+        const Vec3d lo = domain_lo_;
+        const double xc = lo[0] + (std::floor((x[0] - lo[0]) / dp_) + 0.5) * dp_;
+        const double yc = lo[1] + (std::floor((x[1] - lo[1]) / dp_) + 0.5) * dp_;
+        const auto zs = t.z(xc, yc);
+        if (!zs)
+            return std::nullopt;
+        return lo[2] + (std::floor((*zs - lo[2]) / dp_ - 0.5) + 0.5) * dp_;
+    }
+
     /// Terrain particles fill the domain's dp lattice (x = domain min + (i + 1/2) dp on each
     /// axis) below the surface, to a vertical depth of layers dp sqrt(1 + |grad z|^2), i.e.
-    /// `layers` particles across the surface however steep it is. Columns outside the grid or
+    /// `layers` particles across the surface however steep it is, and at least layers dp below
+    /// the lowest of the four neighbouring columns' surfaces. Columns outside the grid or
     /// next to NODATA get none (a hole the fluid falls through); the domain crops the rest.
     void make_terrains(Simulation& sim) {
         const Domain& d = sim.domain();
@@ -163,8 +176,16 @@ public:
                         ++missing;
                         continue;
                     }
-                    const double depth =
-                        t.layers * dp_ * std::sqrt(1 + g->first * g->first + g->second * g->second);
+                    // Also at least `layers` below the lowest neighbour column's surface, so
+                    // that no step between columns opens a gap.
+                    double step = 0;
+                    for (const auto& [ox, oy] : {std::pair{dp_, 0.0}, std::pair{-dp_, 0.0},
+                                                 std::pair{0.0, dp_}, std::pair{0.0, -dp_}})
+                        if (const auto zn = t.z(x + ox, y + oy))
+                            step = std::max(step, *zs - *zn);
+                    const double depth = std::max(
+                        t.layers * dp_ * std::sqrt(1 + g->first * g->first + g->second * g->second),
+                        t.layers * dp_ + step);
                     // Lattice levels z_k in (zs - depth, zs].
                     const long k1 = static_cast<long>(std::floor((*zs - d.lo[2]) / dp_ - 0.5));
                     const long k0 =
@@ -212,9 +233,10 @@ public:
         }
     }
 
-    /// Is x inside a box, beyond a tank's walled face (within its outer layers) or below a
-    /// terrain surface, or on the fluid side closer than c to one of those surfaces? With
-    /// c = dp/2 these are the fluid particles closer than dp to where wall particles sit.
+    /// Is x inside a box, beyond a tank's walled face (within its outer layers) or in a terrain
+    /// (below dp/2 over the top particle of its lattice column), or on the fluid side closer
+    /// than c to one of those surfaces? With c = dp/2 these are the fluid particles closer than
+    /// dp to where wall particles sit.
     bool solid(const Vec3d& x, double c) const {
         const double e = 1e-9 * dp_;
         const double half = 0.5 * dp_;
@@ -239,9 +261,11 @@ public:
             if (within_outer && !in_fluid_region)
                 return true;
         }
+        // Terrain: the top particle of x's lattice column (below the surface, within dp of
+        // it) stands for the surface, as a tank's outer layer does for its face.
         for (const auto& t : terrains_) {
-            const auto zs = t.z(x[0], x[1]);
-            if (zs && x[2] < *zs + c)
+            const auto top = top_particle(t, x);
+            if (top && x[2] < *top + half + c - e)
                 return true;
         }
         return false;
@@ -365,6 +389,7 @@ private:
     std::vector<Terrain> terrains_;
     double dp_ = 0, rho0_ = 1000;
     std::array<bool, 3> periodic_{false, false, false};
+    Vec3d domain_lo_ = Vec3d::Zero();
     FieldId rho_ = 0, kind_ = 0, normal_ = 0;
 };
 

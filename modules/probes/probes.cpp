@@ -81,9 +81,10 @@ public:
                 const auto& sys = sim.shared<BlockSystem>("blocks");
                 p.structure_index = sys.find(p.structure);
                 if (p.structure_index < 0)
-                    throw Error(where_[p.name] + ": probe '" + p.name +
-                                "' names structure '" + p.structure +
-                                "', which is no [[structure]] (force probes need the blocks module)");
+                    throw Error(
+                        where_[p.name] + ": probe '" + p.name + "' names structure '" +
+                        p.structure +
+                        "', which is no [[structure]] (force probes need the blocks module)");
                 blocks_ = &sys;
             }
     }
