@@ -82,7 +82,8 @@ public:
     virtual void report(const Simulation&, toml::table& /*metrics*/) {}
 };
 
-/// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout.
-constexpr int kPluginAbi = 3;
+/// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout, or the
+/// shared objects modules publish (BlockSystem, WallGeometry). 4: WrenchSource sub-cycle hooks.
+constexpr int kPluginAbi = 4;
 
 } // namespace sabo
