@@ -34,6 +34,23 @@ def column(rows, name):
     return [float(r[name]) for r in rows]
 
 
+def save(fig, plots, name):
+    path = os.path.join(plots, name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def finish(ax, fig, plots, name, ylabel):
+    """A one-panel plot against time: labels, grid, legend, saved as plots/name."""
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return save(fig, plots, name)
+
+
 def structure_names(run):
     params = run.get("parameters", {})
     return [s.get("name", f"structure{k}") for k, s in enumerate(params.get("structure", []))]
@@ -60,11 +77,7 @@ def plot_most_moved(out, run, plots):
     ax[-1].set_xlabel("time (s)")
     ax[0].set_title(f"block {b} ({info.get('structure', '?')}, cell {info.get('cell', '?')}): "
                     "the block that moved most")
-    fig.tight_layout()
-    path = os.path.join(plots, "most_moved_block.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, plots, "most_moved_block.png")
 
 
 def plot_force(out, run, plots):
@@ -87,15 +100,10 @@ def plot_force(out, run, plots):
         m = per.get(name, {})
         if "front_arrival_time" in m:
             ax.axvline(m["front_arrival_time"], color=line.get_color(), lw=0.8, ls=":")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("fluid force on the structure (N)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(plots, "structure_force.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+        if "peak_fluid_force_time" in m:
+            ax.plot([m["peak_fluid_force_time"]], [m["peak_fluid_force"]], "v",
+                    color=line.get_color())
+    return finish(ax, fig, plots, "structure_force.png", "fluid force on the structure (N)")
 
 
 def plot_bonds(out, run, plots):
@@ -110,15 +118,7 @@ def plot_bonds(out, run, plots):
         name = names[s] if s < len(names) else str(s)
         for col, style in (("intact", "-"), ("yielded", "--"), ("broken", ":")):
             ax.plot(t, column(mine, col), ls=style, label=f"{name} {col}")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("bonds")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = os.path.join(plots, "bonds.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return finish(ax, fig, plots, "bonds.png", "bonds")
 
 
 def plot_probes(out, run, plots):
@@ -136,11 +136,7 @@ def plot_probes(out, run, plots):
         a.set_ylabel(c, fontsize=8)
         a.grid(alpha=0.3)
     ax[-1, 0].set_xlabel("time (s)")
-    fig.tight_layout()
-    path = os.path.join(plots, "probes.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, plots, "probes.png")
 
 
 def main(argv):
