@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Set-up command 1: install dependencies, build, and run the default case (dambreak).
+# Set-up command 1: install dependencies, build, and run the default case (the coarse pier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
 bash scripts/build.sh
-./build/sabo run cases/dambreak/case.toml --out out/dambreak "$@"
-echo "sabo: output in $(pwd)/out/dambreak (run.json, particles.xdmf for ParaView, probes.csv)"
+./build/sabo run cases/pier/coarse.toml --out out/pier_coarse --plots "$@"
+echo "sabo: output in $(pwd)/out/pier_coarse (run.json, particles.xdmf for ParaView, blocks.csv, forces.csv, bonds.csv, plots/)"

@@ -5,8 +5,8 @@ cd "$(dirname "$0")/.."
 bash scripts/deps.sh
 bash scripts/build.sh
 cd build
-# Tests labelled known_failure check acceptance criteria not met yet: they run first and report
-# their figures without failing the suite (README, "Validation status"); then the suite proper.
-ctest --output-on-failure --timeout 1200 -L known_failure ||
-  echo "sabo: the known failures above are documented in README.md (Validation status)"
-ctest --output-on-failure --timeout 1200 -LE known_failure
+# Left out here, to keep the suite within CI's 20 minutes: tests labelled known_failure (an
+# acceptance criterion not met yet, figures in README.md "Validation status"; 5 minutes) and long
+# (the valley's alpha runs, the pier's threshold bisection; tens of minutes). In build/:
+# `ctest -L known_failure`, `ctest -L long`.
+ctest --output-on-failure --timeout 1200 -LE 'known_failure|long'

@@ -24,10 +24,12 @@ add_test(NAME unit COMMAND sabo_unit)
 set(REG ${CMAKE_CURRENT_SOURCE_DIR}/regression)
 set(SABO_TEST_ENV "SABO=$<TARGET_FILE:sabo>;SABO_ROOT=${PROJECT_SOURCE_DIR};SABO_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/out;SABO_PLUGIN=$<TARGET_FILE:sabo_example_plugin>")
 foreach(t bad_input overlap plugin_cli trace interrupt determinism mass_conservation still_tank poiseuille
-    blocks_dem blocks_fluid bonds sweep column_collapse)
+    blocks_dem blocks_fluid bonds sweep pier valley column_collapse valley_alpha pier_sweep)
   add_test(NAME ${t} COMMAND ${SABO_PYTHON} ${REG}/test_${t}.py)
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "${SABO_TEST_ENV}" TIMEOUT 900)
 endforeach()
+# Runs too long for CI's 20 minutes (README, "Tests and benchmark"): ctest -L long.
+set_tests_properties(valley_alpha pier_sweep PROPERTIES LABELS long TIMEOUT 3600)
 # Known failure (see issue notes and README "Validation status"): the surge front leads the
 # Koshizuka & Oka data by up to 0.21 m at 0.27-0.5 s. Kept with the acceptance band unchanged;
 # scripts/test.sh runs it and prints its figures without failing the suite.

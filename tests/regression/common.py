@@ -35,6 +35,24 @@ def run(args, check=True):
     return p
 
 
+def run_concurrently(jobs, at_once=2):
+    """Runs sabo once per argument list in jobs, at_once at a time (give each --threads 1 on a
+    2-core machine); returns their exit codes in order, with the stderr of failed runs shown."""
+    codes = [None] * len(jobs)
+    pending, active = list(enumerate(jobs)), []
+    while pending or active:
+        while pending and len(active) < at_once:
+            k, args = pending.pop(0)
+            active.append((k, subprocess.Popen([SABO] + list(args), stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.PIPE, text=True)))
+        k, q = active.pop(0)
+        err = q.communicate()[1]
+        codes[k] = q.returncode
+        if q.returncode != 0:
+            sys.stderr.write(err)
+    return codes
+
+
 def run_json(d):
     with open(os.path.join(d, "run.json")) as f:
         return json.load(f)

@@ -28,7 +28,8 @@ DOMAIN = "min = [-0.3, -0.3, -0.6]\nmax = [1.0, 0.4, 0.7]"
 
 def bond_case(name, structures, loads="", bonds="", gravity=(0.0, 0.0, 0.0), end=0.3,
               sample=0.001, floor=None, dp=DP, sph="", domain="", modules=("sph", "boundary", "symplectic", "blocks",
-                                                  "bonds", "cfl"), material=None, check=True):
+                                                  "bonds", "cfl"), material=None, check=True,
+              extra=""):
     d = out_dir("bonds_" + name)
     os.makedirs(d, exist_ok=True)
     text = f'''[case]
@@ -56,7 +57,7 @@ walls = ["z-"]
         text += f"[bonds]\nsigma_t0 = {SIGMA_T0}\nc0 = {C0}\n" + bonds
     for s in structures:
         text += "[[structure]]\n" + (material or f"density = 2400.0\nE = {E}\nnu = {NU}\n") + s + "\n"
-    text += loads
+    text += loads + extra
     path = os.path.join(d, "case.toml")
     with open(path, "w") as f:
         f.write(text)
@@ -173,6 +174,19 @@ for alpha in (0.4, 0.7, 1.0):
 c.check(all(x < y for x, y in zip(loads_at_break, loads_at_break[1:])),
         "cantilever: load at first break grows with alpha (" +
         ", ".join(f"{x:.1f}" for x in loads_at_break) + " N for alpha 0.4, 0.7, 1.0)")
+# The DEM sub-cycle (blocks.subcycle) integrates the same dynamics in sub-steps of the bond
+# limit inside far longer steps (no fluid: only the travel limit bounds them): the first break
+# comes at the same load. Bound 0.1 %: the sub-steps are as long as the steps of the plain
+# run, so only the load ramp's sampling (the sub-steps start at other times) differs.
+d = bond_case("cantilever_0.7_subcycle", [CANT], load((0, 0, 3), (200.0, 0, 0)),
+              "alpha = 0.7\nto_foundation = true\n", gravity=(0, 0, -G), end=0.45, floor=FLOOR,
+              extra="[blocks]\nsubcycle = true\n")
+j = run_json(d)
+t = j["metrics"].get("first_break_time")
+got = 200.0 * t if t is not None else math.inf
+c.check(abs(got / loads_at_break[1] - 1) < 1e-3 and j["steps"] < 100,
+        f"cantilever alpha 0.7 sub-cycled: first break at {got:.2f} N vs {loads_at_break[1]:.2f} N "
+        f"({100 * (got / loads_at_break[1] - 1):+.3f} %) in {j['steps']} steps")
 
 # --- A column of three bonded 0.15 m blocks of concrete (E = 8e9) stands for 1 s (dp = 0.05) ----
 for alpha in (0.4, 1.0):
@@ -187,6 +201,17 @@ for alpha in (0.4, 1.0):
     c.check(m["broken_bonds"] == 0 and disp < 1e-3 * dp,
             f"column of 3 (alpha {alpha}) stands 1 s: {m['broken_bonds']} broken bonds, max displacement "
             f"{disp / dp:.2e} dp (< 1e-3 dp)")
+# The same column in the DEM sub-cycle stands too.
+d = bond_case("stand_subcycle",
+              ['name = "s"\nmin = [0.1, 0.0, 0.0]\nmax = [0.25, 0.15, 0.45]\nsplit = [1, 1, 3]\n'],
+              "", "alpha = 0.4\nto_foundation = true\n", gravity=(0, 0, -G), end=1.0,
+              sample=0.01, floor=(0.0, 0.35, -0.05, 0.2), dp=0.05,
+              material="density = 2400.0\nE = 8e9\nnu = 0.35\n", extra="[blocks]\nsubcycle = true\n")
+m = run_json(d)["metrics"]
+disp = max(v["max_displacement"] for v in m["blocks"].values())
+c.check(m["broken_bonds"] == 0 and disp < 1e-3 * 0.05,
+        f"column of 3 (alpha 0.4) sub-cycled stands 1 s: {m['broken_bonds']} broken bonds, max "
+        f"displacement {disp / 0.05:.2e} dp (< 1e-3 dp)")
 
 # --- Elastic stiffness: a bar of four blocks pulled at its ends by +-P (20 % of the break load)
 # stretches by 3 u, u = (P / (N_b alpha k_n))^(2/3) (hertz) or P / (N_b alpha K_n) (linear) ----

@@ -2,7 +2,8 @@
 and with the graph and the staged executor; so does the debris column with the hbp module
 (pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms), and a rigid
 block in water (fluid force, contacts with the floor, with and without an HBP fluid), bonded
-blocks without fluid through their first breaks (the cantilever) and with water striking them.
+blocks without fluid through their first breaks (the cantilever) and with water striking them,
+both also with the DEM sub-cycle.
 The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
 import os
 
@@ -40,6 +41,8 @@ bonds = ["run", case("bonded_column", "cantilever.toml"), "--quiet"]
 bonds_fluid = ["run", case("bonded_column"), "--quiet", "--steps", "300",
                "--set", "case.output_interval=0.005",
                "--set", "structure[0].min=[0.34,0.1,0.0]", "--set", "structure[0].max=[0.44,0.2,0.3]"]
+# The DEM sub-cycle (blocks.subcycle): the same two cases with the blocks in sub-steps.
+subcycle = ["--set", "blocks.subcycle=true"]
 runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
@@ -56,7 +59,11 @@ for label, args, extra in (
         ("bnd_t2_staged", bonds, ["--threads", "2", "--executor", "staged"]),
         ("bndf_t1_graph", bonds_fluid, ["--threads", "1"]),
         ("bndf_t2_graph", bonds_fluid, ["--threads", "2"]),
-        ("bndf_t2_staged", bonds_fluid, ["--threads", "2", "--executor", "staged"])):
+        ("bndf_t2_staged", bonds_fluid, ["--threads", "2", "--executor", "staged"]),
+        ("bnd_sc_t1_graph", bonds + subcycle, ["--threads", "1"]),
+        ("bnd_sc_t2_graph", bonds + subcycle, ["--threads", "2"]),
+        ("bndf_sc_t1_graph", bonds_fluid + subcycle, ["--threads", "1"]),
+        ("bndf_sc_t2_staged", bonds_fluid + subcycle, ["--threads", "2", "--executor", "staged"])):
     d = out_dir("determinism_" + label)
     run(args + ["--out", d] + extra)
     runs[label] = d
@@ -74,7 +81,9 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                      ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged")),
                      ("blkh_t1_graph", ("blkh_t2_graph",)),
                      ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),
-                     ("bndf_t1_graph", ("bndf_t2_graph", "bndf_t2_staged"))):
+                     ("bndf_t1_graph", ("bndf_t2_graph", "bndf_t2_staged")),
+                     ("bnd_sc_t1_graph", ("bnd_sc_t2_graph",)),
+                     ("bndf_sc_t1_graph", ("bndf_sc_t2_staged",))):
     n = len(glob.glob(runs[base] + "/particles_*.h5"))
     c.check(n >= 3, f"{base}: {n} snapshots to compare")
     for other in others:
