@@ -9,7 +9,10 @@
 //                 bonds in bond order; the bond time-step limit. It reads no particle field and
 //                 no cell list, so the graph runs it beside the fluid's pair forces. The state
 //                 (spring, plastic slip, breakage) is committed in the corrector only.
-// blocks.sum adds the result to each block (a BlockSystem wrench source).
+// blocks.sum adds the result to each block (a BlockSystem wrench source). With the DEM
+// sub-cycle ([blocks] subcycle) the node does nothing: blocks.integrate evaluates the bonds at
+// each sub-step through the source's hooks, on a working copy of the states committed after
+// the step's corrector.
 //
 // [bonds] mode = "literal" makes no bond and instead scales the contact force between blocks
 // of one structure by (1 - alpha): the method's literal F = F_fb + (1 - alpha) F_pb, kept for
