@@ -75,7 +75,10 @@ struct Candidate {
     Index partner = 0; ///< store index of l (a wall particle's position is fixed)
     std::uint32_t partner_slot = 0;
     Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - x_l + shift
-    bool active = true;          ///< touching, or closing within kApproach dp
+    bool active = true;          ///< engaged(), as last evaluated
+
+    /// Touching, or about to (within kApproach dp and closing): the latter only limit dt.
+    bool engaged() const { return g.touching() || (g.near() && v.dot(g.n) < 0); }
 };
 
 /// Tangential spring of one contact pair, kept between steps.
@@ -761,9 +764,8 @@ private:
                 const Body& b = m.sys_->bodies[B];
                 cd.v = vk - (b.V + b.omega.cross(arm[l]));
             }
-            // Touching, or about to (within kApproach dp, closing): the latter only limit dt.
             // The sub-cycle keeps every pair within reach: it may touch within the step.
-            cd.active = cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0);
+            cd.active = cd.engaged();
             if (!cd.active && !m.subcycle_)
                 return;
             if (m.subcycle_) {
@@ -1163,7 +1165,7 @@ private:
                                              frames_[std::min(int(A), cd.body)], dp_);
                         cd.v = vk - (b.V + b.omega.cross(arm_l));
                     }
-                    cd.active = cd.g.touching() || (cd.g.near() && cd.v.dot(cd.g.n) < 0);
+                    cd.active = cd.engaged();
                 }
             }
         });
