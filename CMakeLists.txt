@@ -14,14 +14,40 @@ endif()
 option(SABO_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(SABO_BUILD_TESTS "Build the test suite" ON)
 option(SABO_BUILD_BENCH "Build the benchmark" ON)
-option(SABO_NATIVE "Optimise for the build machine (-march=native)" OFF)
+# Instruction set: x86-64-v3 (AVX2 + FMA, every x86 server since about 2015) by default; the
+# pair loops have AVX2 paths and a portable fallback. "native" tunes for the build machine,
+# "portable" leaves the compiler's default (x86-64 baseline, SSE2). A build machine that cannot
+# run AVX2 code falls back to portable with a message, so the tests never die of SIGILL.
+set(SABO_ARCH "x86-64-v3" CACHE STRING "Target instruction set: x86-64-v3, native or portable")
+set_property(CACHE SABO_ARCH PROPERTY STRINGS x86-64-v3 native portable)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unknown-pragmas -Wno-missing-field-initializers)
 if(SABO_WERROR)
   add_compile_options(-Werror)
 endif()
-if(SABO_NATIVE)
-  add_compile_options(-march=native)
+# No contraction of a*b + c into fma behind the code's back: the SIMD and scalar forms of a pair
+# formula (the fluid's force node and the blocks' coupling node) must round the same way, so the
+# pair forces stay exactly opposite whatever the compiler inlines or vectorises. Explicit fma is
+# still used where a loop wants it. sqrt without errno and arithmetic that never traps (sabo
+# enables no floating-point exceptions) let the pair loops vectorise their selects.
+add_compile_options(-ffp-contract=off -fno-math-errno -fno-trapping-math)
+if(NOT SABO_ARCH STREQUAL "portable")
+  include(CheckCXXSourceRuns)
+  set(CMAKE_REQUIRED_FLAGS "-march=${SABO_ARCH}")
+  check_cxx_source_runs("
+    #include <immintrin.h>
+    int main() {
+      volatile float a = 2.0f;
+      __m256 v = _mm256_fmadd_ps(_mm256_set1_ps(a), _mm256_set1_ps(a), _mm256_set1_ps(a));
+      return _mm256_movemask_ps(_mm256_cmp_ps(v, _mm256_set1_ps(6.0f), _CMP_EQ_OQ)) == 0xff ? 0 : 1;
+    }" SABO_ARCH_RUNS_${SABO_ARCH})
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(SABO_ARCH_RUNS_${SABO_ARCH})
+    add_compile_options(-march=${SABO_ARCH})
+  else()
+    message(WARNING "this machine cannot run -march=${SABO_ARCH} code (no AVX2/FMA): building the "
+                    "portable fallback (SABO_ARCH=portable)")
+  endif()
 endif()
 
 find_package(TBB REQUIRED)
