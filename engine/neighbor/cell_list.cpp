@@ -33,41 +33,71 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
     // rest of a cell without testing it.
     const std::size_t nb = 2 * grid.cell_count();
     const auto none = static_cast<std::uint32_t>(nb);
-    key_.resize(n);
     begin_.assign(nb + 1, 0);
+    // A particle's bucket, computed where it is needed (three passes) rather than stored: four
+    // bytes per particle less, for a few floor operations.
+    const Domain& dom = grid.domain();
+    auto key_of = [&](std::size_t i) -> std::uint32_t {
+        if (kind[i] == static_cast<std::uint8_t>(Kind::excluded) || !dom.inside(pos[i]))
+            return none;
+        return static_cast<std::uint32_t>(2 * grid.cell_of(pos[i]) +
+                                          (kind[i] != static_cast<std::uint8_t>(Kind::fluid)));
+    };
 
-    // Chunks are fixed ranges of particle indices; their number only trades memory for
-    // parallelism (chunks x buckets counters) and does not change the result.
-    // At most about 8M counters in all, so very large grids fall back to fewer chunks.
-    const std::size_t max_chunks =
-        std::clamp<std::size_t>((std::size_t(1) << 23) / (nb + 1), 1, 16);
-    const std::size_t chunk = std::max<std::size_t>(8192, n / max_chunks + 1);
+    // Chunks are fixed ranges of particle indices; their number only trades memory and a
+    // per-bucket pass for parallelism, and does not change the result. Each chunk counts only
+    // the span of buckets its particles fall in: particles are re-sorted into cell order every
+    // few steps, so a chunk covers a compact stretch of the grid and all histograms together
+    // are about one grid's worth of counters, for any number of chunks.
+    const std::size_t chunk = std::max<std::size_t>(8192, n / 64 + 1);
     const std::size_t nchunks = n == 0 ? 0 : (n + chunk - 1) / chunk;
-    chunk_counts_.assign(nchunks * nb, 0);
-
+    chunk_lo_.assign(nchunks, none);
+    chunk_hi_.assign(nchunks, 0);
     tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
-        std::uint32_t* cnt = chunk_counts_.data() + ch * nb;
         const std::size_t b = ch * chunk, e = std::min(n, b + chunk);
-        const Domain& dom = grid.domain();
+        std::uint32_t lo = none, hi = 0;
         for (std::size_t i = b; i < e; ++i) {
-            std::uint32_t k = none;
-            if (kind[i] != static_cast<std::uint8_t>(Kind::excluded) && dom.inside(pos[i]))
-                k = static_cast<std::uint32_t>(2 * grid.cell_of(pos[i]) +
-                                               (kind[i] != static_cast<std::uint8_t>(Kind::fluid)));
-            key_[i] = k;
-            if (k != none)
-                ++cnt[k];
+            const std::uint32_t k = key_of(i);
+            if (k != none) {
+                lo = std::min(lo, k);
+                hi = std::max(hi, k);
+            }
         }
+        chunk_lo_[ch] = lo;
+        chunk_hi_[ch] = lo == none ? lo : hi + 1; // [lo, hi) of its buckets; empty if lo = none
+    });
+    chunk_base_.assign(nchunks + 1, 0);
+    for (std::size_t ch = 0; ch < nchunks; ++ch)
+        chunk_base_[ch + 1] = chunk_base_[ch] + (chunk_hi_[ch] - chunk_lo_[ch]);
+    chunk_counts_.assign(chunk_base_[nchunks], 0);
+    tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
+        std::uint32_t* cnt = chunk_counts_.data() + chunk_base_[ch];
+        const std::uint32_t lo = chunk_lo_[ch];
+        const std::size_t b = ch * chunk, e = std::min(n, b + chunk);
+        for (std::size_t i = b; i < e; ++i)
+            if (const std::uint32_t k = key_of(i); k != none)
+                ++cnt[k - lo];
     });
 
     // Per bucket: total count, and each chunk's start offset within it (exclusive scan over
-    // chunks). Parallel over buckets; then a parallel scan over buckets gives CSR begin.
+    // the chunks that touch it). Parallel over buckets; then a parallel scan over buckets gives
+    // CSR begin.
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1024),
                       [&](const tbb::blocked_range<std::size_t>& r) {
+                          // The chunks whose span meets this block of buckets, in order.
+                          std::uint32_t touch[64];
+                          std::size_t nt = 0;
+                          for (std::size_t ch = 0; ch < nchunks; ++ch)
+                              if (chunk_lo_[ch] < r.end() && chunk_hi_[ch] > r.begin())
+                                  touch[nt++] = static_cast<std::uint32_t>(ch);
                           for (std::size_t c = r.begin(); c < r.end(); ++c) {
                               std::uint32_t s = 0;
-                              for (std::size_t ch = 0; ch < nchunks; ++ch) {
-                                  std::uint32_t& v = chunk_counts_[ch * nb + c];
+                              for (std::size_t q = 0; q < nt; ++q) {
+                                  const std::size_t ch = touch[q];
+                                  if (c < chunk_lo_[ch] || c >= chunk_hi_[ch])
+                                      continue;
+                                  std::uint32_t& v =
+                                      chunk_counts_[chunk_base_[ch] + (c - chunk_lo_[ch])];
                                   const std::uint32_t t = v;
                                   v = s;
                                   s += t;
@@ -87,16 +117,59 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         },
         [](std::uint32_t a, std::uint32_t b) { return a + b; });
 
-    order_.resize(begin_[nb]);
+    const std::size_t binned = begin_[nb];
+    order_.resize(binned + kPad);
+    for (auto& o : offset_)
+        o.resize(binned + kPad);
+    std::fill(order_.begin() + binned, order_.end(), Index(0));
+    for (auto& o : offset_)
+        std::fill(o.begin() + binned, o.end(), 0.0f);
+    const auto& dims = grid.dims();
+    const Vec3d lo = grid.domain().lo, size = grid.cell_size();
     tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
-        std::uint32_t* off = chunk_counts_.data() + ch * nb;
+        std::uint32_t* off = chunk_counts_.data() + chunk_base_[ch];
+        const std::uint32_t klo = chunk_lo_[ch];
         const std::size_t b = ch * chunk, e = std::min(n, b + chunk);
         for (std::size_t i = b; i < e; ++i) {
-            const std::uint32_t k = key_[i];
-            if (k != none)
-                order_[begin_[k] + off[k]++] = static_cast<Index>(i);
+            const std::uint32_t k = key_of(i);
+            if (k == none)
+                continue;
+            const std::uint32_t slot = begin_[k] + off[k - klo]++;
+            order_[slot] = static_cast<Index>(i);
+            const std::size_t cell = k / 2;
+            const std::size_t ic[3] = {cell % dims[0], (cell / dims[0]) % dims[1],
+                                       cell / (std::size_t(dims[0]) * dims[1])};
+            for (int a = 0; a < 3; ++a)
+                offset_[a][slot] =
+                    static_cast<float>(pos[i][a] - (lo[a] + double(ic[a]) * size[a]));
         }
     });
+}
+
+int CellList::adjacent(std::size_t c, AdjacentCell (&out)[27]) const {
+    const auto& dims = grid_.dims();
+    const Vec3d size = grid_.cell_size();
+    const long ic[3] = {long(c % dims[0]), long((c / dims[0]) % dims[1]),
+                        long(c / (std::size_t(dims[0]) * dims[1]))};
+    int na = 0;
+    for_each_adjacent_cell(
+        int(ic[0]), int(ic[1]), int(ic[2]),
+        [&](std::size_t cell, const Vec3d& shift, const int(&rel)[3]) {
+            if (cell_begin(cell) == cell_end(cell))
+                return;
+            const long in[3] = {long(cell % dims[0]), long((cell / dims[0]) % dims[1]),
+                                long(cell / (std::size_t(dims[0]) * dims[1]))};
+            AdjacentCell& a = out[na++];
+            a.b = cell_begin(cell);
+            a.f = fluid_end(cell);
+            a.e = cell_end(cell);
+            a.shift = shift;
+            for (int x = 0; x < 3; ++x) {
+                a.d[x] = static_cast<float>(double(ic[x] - in[x]) * size[x] - shift[x]);
+                a.rel[x] = static_cast<std::int8_t>(rel[x]);
+            }
+        });
+    return na;
 }
 
 } // namespace sabo

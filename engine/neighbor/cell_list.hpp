@@ -78,6 +78,18 @@ private:
     Vec3d inv_size_ = Vec3d::Ones();
 };
 
+/// One of the cells around a centre cell, as the pair loops see it.
+struct AdjacentCell {
+    std::uint32_t b, f, e; ///< its particles are CSR slots [b, e), the fluid ones [b, f)
+    Vec3d shift;           ///< periodic image shift, added to a neighbour's position
+    /// (C_c - C_n - shift) rounded to float, C the cells' lower corners: a pair's separation
+    /// is dx = (o_i - o_j) + d from the particles' offsets in their cells. Seen from the other
+    /// cell d is exactly -d, so dx is exactly antisymmetric, and it keeps float precision (the
+    /// offsets are below a cell size) in a domain of any extent.
+    Vec3f d;
+    std::int8_t rel[3]; ///< the cell's position relative to the centre, each -1, 0 or 1
+};
+
 /// The CSR cell list. Excluded particles (kind excluded or outside a closed axis) get no cell.
 class CellList {
 public:
@@ -86,7 +98,8 @@ public:
                std::span<const std::uint8_t> kind);
 
     const CellGrid& grid() const { return grid_; }
-    std::span<const Index> order() const { return order_; } ///< binned particles, cell order
+    /// The binned particles in cell order (CSR slots 0 .. binned()).
+    std::span<const Index> order() const { return {order_.data(), binned()}; }
     std::uint32_t cell_begin(std::size_t c) const { return begin_[2 * c]; }
     /// End of cell c's fluid particles (the start of its other kinds).
     std::uint32_t fluid_end(std::size_t c) const { return begin_[2 * c + 1]; }
@@ -94,8 +107,18 @@ public:
     std::size_t binned() const { return begin_.empty() ? 0 : begin_.back(); }
     std::size_t cells() const { return grid_.cell_count(); }
 
-    /// Calls f(cell, shift) for the 27 cells around cell (cx, cy, cz), in a fixed order; shift is
-    /// what to add to a neighbour's position to get its periodic image next to the centre cell.
+    /// Per CSR slot: the particle's position relative to its cell's lower corner, in float,
+    /// one array per axis. order() and these arrays have kPad readable slots past binned()
+    /// (index 0, offset 0), so SIMD loops may load whole vectors at a range's end.
+    static constexpr std::size_t kPad = 16;
+    const float* offsets(int axis) const { return offset_[axis].data(); }
+
+    /// The non-empty cells around cell c in for_each_adjacent_cell order; returns how many.
+    int adjacent(std::size_t c, AdjacentCell (&out)[27]) const;
+
+    /// Calls f(cell, shift, rel) for the 27 cells around cell (cx, cy, cz), in a fixed order;
+    /// shift is what to add to a neighbour's position to get its periodic image next to the
+    /// centre cell, rel (int[3]) the cell's position relative to the centre (-1, 0, 1 per axis).
     template <class F> void for_each_adjacent_cell(int cx, int cy, int cz, F&& f) const;
 
     /// Calls f(j, dx, r2) for every binned particle j != i within the radius of particle i, in a
@@ -104,10 +127,12 @@ public:
 
 private:
     CellGrid grid_;
-    std::vector<std::uint32_t> key_;   // per particle: bucket 2 cell + (kind != fluid), or none
     std::vector<std::uint32_t> begin_; // CSR over buckets: size 2 cells + 1
     std::vector<Index> order_;
-    std::vector<std::uint32_t> chunk_counts_; // chunks x cells histogram scratch
+    std::vector<float> offset_[3];
+    std::vector<std::uint32_t> chunk_counts_;        // per chunk, counts over its span of buckets
+    std::vector<std::uint32_t> chunk_lo_, chunk_hi_; // each chunk's span [lo, hi) of buckets
+    std::vector<std::size_t> chunk_base_;            // where its counts start
 };
 
 template <class F> void CellList::for_each_adjacent_cell(int cx, int cy, int cz, F&& f) const {
@@ -143,7 +168,8 @@ template <class F> void CellList::for_each_adjacent_cell(int cx, int cy, int cz,
                 }
                 // The shift brings an image from the wrapped cell next to the centre cell; a
                 // neighbour image at position p + shift is what the centre particle sees.
-                f(grid_.linear(x, y, z), Vec3d(sx, sy, sz));
+                const int rel[3] = {ox, oy, oz};
+                f(grid_.linear(x, y, z), Vec3d(sx, sy, sz), rel);
             }
         }
     }
@@ -154,7 +180,7 @@ void CellList::for_each_neighbor(Index i, std::span<const Vec3d> pos, F&& f) con
     const Vec3d xi = pos[i];
     const auto c = grid_.coords(xi);
     const double r2max = grid_.radius() * grid_.radius();
-    for_each_adjacent_cell(c[0], c[1], c[2], [&](std::size_t cell, const Vec3d& shift) {
+    for_each_adjacent_cell(c[0], c[1], c[2], [&](std::size_t cell, const Vec3d& shift, auto&) {
         const std::uint32_t b = cell_begin(cell), e = cell_end(cell);
         for (std::uint32_t k = b; k < e; ++k) {
             const Index j = order_[k];

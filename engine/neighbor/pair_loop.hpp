@@ -1,61 +1,274 @@
-// The gather pair-loop driver: parallel over cells; for each particle i of a cell, the kernel's
-// pair() sees every neighbour j in a fixed order and writes only i's state. No atomics, no races,
-// and the same result for any thread count.
+// The gather pair-loop drivers: parallel over cells; for each particle i of a cell, the kernel
+// sees every neighbour j in a fixed order and writes only i's state. No atomics, no races, and
+// the same result for any thread count.
 //
-// A pair kernel is a small struct:
+// gather(cl, pos, k) calls a per-pair kernel:
 //   struct K { struct Acc {...};
 //              bool active(Index i) const;     // skip i entirely?
 //              bool fluid_only(Index i) const; // fluid neighbours only?
 //              void begin(Index i, Acc&) const;
 //              void pair(Index i, Index j, const Vec3d& dx, double r2, Acc&) const;
 //              void end(Index i, const Acc&) const;
-//              double radius2() const; };      // optional: a shorter reach
+//              double radius2() const;         // optional: a shorter reach
+//              static constexpr bool kCellOffsets = true; };  // optional, see below
 // pair() gets dx = r_i - r_j. A kernel with radius2() sees only neighbours closer than its square
 // root (at most the cell list's radius), and cells beyond it are skipped (a contact search at
-// sqrt(3) dp visits a fraction of the 27 cells sized for the SPH kernel).
+// sqrt(3) dp visits a fraction of the 27 cells sized for the SPH kernel). By default dx is the
+// double difference of the positions (DEM contacts need it: their overlaps are 1e-5 dp). With
+// kCellOffsets, dx is the float separation from the particles' offsets in their cells, widened
+// to double, bit for bit what gather_batched hands its kernels: a node that must mirror another
+// node's SPH pair terms exactly (the fluid force on a block) uses it.
+//
+// gather_batched(cl, k) is the SIMD driver of the SPH pair loops. It tests the candidates of a
+// cell eight at a time (AVX2; a scalar loop without it) and hands the kernel the neighbours
+// packed into a NeighborBatch: fluid neighbours in part 0, the other kinds in part 1, each a
+// multiple of eight entries (the padding is j = i with zero separation, which adds exactly zero
+// to every SPH term), so the kernel's own loop runs over whole vectors:
+//   struct K { struct Acc {...};
+//              bool active(Index i) const; bool fluid_only(Index i) const;
+//              void begin(Index i, Acc&) const;
+//              void batch(Index i, Acc&, const NeighborBatch::Part&, int part) const;
+//              void end(Index i, const Acc&) const;
+//              float radius2() const; };        // the cut-off, r2 < radius2 in float
+// batch() may be called several times for one i and part (a long list is handed over in
+// pieces); the pieces, their order and their padding depend only on the particles, not on the
+// threads.
 #pragma once
 #include "neighbor/cell_list.hpp"
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <bit>
+#include <cstdint>
+
+#if defined(__AVX2__)
+#include <immintrin.h>
+#endif
 
 namespace sabo {
 
-template <class Kernel>
-void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
-    const auto& grid = cl.grid();
-    const auto& dims = grid.dims();
-    const Vec3d lo = grid.domain().lo;
-    const Vec3d size = grid.cell_size();
-    // Cell boxes are widened by a hair so that rounding in the binning can never hide a neighbour.
-    const Vec3d pad = 1e-9 * size;
-    const auto order = cl.order();
-    double r2max = grid.radius() * grid.radius();
-    if constexpr (requires { k.radius2(); })
-        r2max = std::min(r2max, k.radius2());
-    auto body = [&](const tbb::blocked_range<std::size_t>& r) {
-        struct Adj {
-            std::uint32_t b, f, e; // cell's particles [b, e), its fluid ones [b, f)
-            Vec3d shift, box_lo, box_hi;
-        };
-        Adj adj[27];
+/// The neighbours of one particle, compacted from its candidate cells (see gather_batched).
+struct NeighborBatch {
+    static constexpr int kLanes = 8;
+    static constexpr int kCap = 512; ///< entries per part before they are handed over
+    struct Part {
+        int n = 0; ///< a multiple of kLanes when a kernel sees it
+        alignas(32) Index j[kCap + kLanes];
+        alignas(32) float dx[kCap + kLanes];
+        alignas(32) float dy[kCap + kLanes];
+        alignas(32) float dz[kCap + kLanes];
+        alignas(32) float r2[kCap + kLanes];
+    };
+    Part part[2];
+};
+
+namespace pair_loop_detail {
+
+/// Squared distance from a particle (offset o in its cell) to an adjacent cell's box, a little
+/// short of it (1e-5 of a cell) so that rounding can never skip a cell that holds a neighbour.
+inline float box_distance2(const float o[3], const AdjacentCell& a, const Vec3d& size) {
+    float out2 = 0;
+    for (int x = 0; x < 3; ++x) {
+        const float s = static_cast<float>(size[x]);
+        float d = a.rel[x] < 0 ? o[x] : a.rel[x] > 0 ? s - o[x] : 0.0f;
+        d = std::max(0.0f, d - 1e-5f * s);
+        out2 += d * d;
+    }
+    return out2;
+}
+
+/// Parallel over cells: 16 per task on large grids; small grids (a thin channel has a dozen
+/// cells) split down to one cell per task so that every thread gets work.
+template <class Body> void for_cells(const CellList& cl, Body&& body) {
+    const std::size_t grain = std::clamp<std::size_t>(cl.cells() / 256, 1, 16);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cl.cells(), grain),
+                      [&](const tbb::blocked_range<std::size_t>& r) { body(r); });
+}
+
+/// The float separation of slot s from particle i (offset o): exactly what both drivers use.
+inline void offset_dx(const float o[3], const float* const off[3], std::uint32_t s, const Vec3f& d,
+                      float& dx, float& dy, float& dz, float& r2) {
+    dx = (o[0] - off[0][s]) + d[0];
+    dy = (o[1] - off[1][s]) + d[1];
+    dz = (o[2] - off[2][s]) + d[2];
+    r2 = (dx * dx + dy * dy) + dz * dz;
+}
+
+#if defined(__AVX2__)
+/// For each 8-bit mask, the lanes to keep, packed to the front (one byte per lane index).
+struct LeftPack {
+    std::uint64_t idx[256];
+    constexpr LeftPack() : idx{} {
+        for (int m = 0; m < 256; ++m) {
+            std::uint64_t v = 0;
+            int n = 0;
+            for (int l = 0; l < 8; ++l)
+                if (m & (1 << l))
+                    v |= std::uint64_t(l) << (8 * n++);
+            idx[m] = v;
+        }
+    }
+};
+inline constexpr LeftPack kLeftPack{};
+#endif
+
+#if defined(__AVX2__)
+inline constexpr bool kSimdDefault = true;
+#else
+inline constexpr bool kSimdDefault = false;
+#endif
+
+/// Appends the neighbours of particle i among slots [b, e) of one adjacent cell to `part`,
+/// handing full parts to flush(part). kSimd: eight candidates at a time (AVX2); otherwise one
+/// at a time. Both give the same entries, bit for bit, in the same order.
+template <bool kSimd, class Flush>
+inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e, Index i,
+                    const float o[3], const Vec3f& d, float r2max, const Index* order,
+                    const float* const off[3], Flush&& flush) {
+#if defined(__AVX2__)
+    if constexpr (kSimd) {
+        constexpr int L = NeighborBatch::kLanes;
+        const __m256 ox = _mm256_set1_ps(o[0]), oy = _mm256_set1_ps(o[1]),
+                     oz = _mm256_set1_ps(o[2]);
+        const __m256 dxv = _mm256_set1_ps(d[0]), dyv = _mm256_set1_ps(d[1]),
+                     dzv = _mm256_set1_ps(d[2]);
+        const __m256 rmax = _mm256_set1_ps(r2max);
+        const __m256i self = _mm256_set1_epi32(static_cast<int>(i));
+        const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        for (std::uint32_t s = b; s < e; s += L) {
+            if (part.n > NeighborBatch::kCap - L)
+                flush(part);
+            // Same operations, in the same order, as offset_dx.
+            const __m256 x = _mm256_add_ps(_mm256_sub_ps(ox, _mm256_loadu_ps(off[0] + s)), dxv);
+            const __m256 y = _mm256_add_ps(_mm256_sub_ps(oy, _mm256_loadu_ps(off[1] + s)), dyv);
+            const __m256 z = _mm256_add_ps(_mm256_sub_ps(oz, _mm256_loadu_ps(off[2] + s)), dzv);
+            const __m256 r2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
+                                            _mm256_mul_ps(z, z));
+            const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(order + s));
+            const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(e - s)), lane);
+            const __m256i not_self =
+                _mm256_xor_si256(_mm256_cmpeq_epi32(j, self), _mm256_set1_epi32(-1));
+            const __m256 keep =
+                _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
+                              _mm256_castsi256_ps(_mm256_and_si256(in_range, not_self)));
+            const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
+            if (mask == 0)
+                continue;
+            const __m256i perm = _mm256_cvtepu8_epi32(
+                _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
+            const int n = part.n;
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + n),
+                                _mm256_permutevar8x32_epi32(j, perm));
+            _mm256_storeu_ps(part.dx + n, _mm256_permutevar8x32_ps(x, perm));
+            _mm256_storeu_ps(part.dy + n, _mm256_permutevar8x32_ps(y, perm));
+            _mm256_storeu_ps(part.dz + n, _mm256_permutevar8x32_ps(z, perm));
+            _mm256_storeu_ps(part.r2 + n, _mm256_permutevar8x32_ps(r2, perm));
+            part.n = n + std::popcount(mask);
+        }
+        return;
+    }
+#else
+    static_assert(!kSimd, "the SIMD candidate test needs AVX2");
+#endif
+    for (std::uint32_t s = b; s < e; ++s) {
+        if (part.n == NeighborBatch::kCap)
+            flush(part);
+        float x, y, z, r2;
+        offset_dx(o, off, s, d, x, y, z, r2);
+        const Index j = order[s];
+        const int n = part.n;
+        part.j[n] = j;
+        part.dx[n] = x;
+        part.dy[n] = y;
+        part.dz[n] = z;
+        part.r2[n] = r2;
+        part.n = n + int((r2 < r2max) & (j != i)); // branch-free compaction
+    }
+}
+
+/// Pads a part to a multiple of the lane count with entries that add nothing: j = i, zero
+/// separation.
+inline void pad(NeighborBatch::Part& part, Index i) {
+    while (part.n % NeighborBatch::kLanes) {
+        const int n = part.n++;
+        part.j[n] = i;
+        part.dx[n] = part.dy[n] = part.dz[n] = part.r2[n] = 0.0f;
+    }
+}
+
+} // namespace pair_loop_detail
+
+template <class Kernel, bool kSimd = pair_loop_detail::kSimdDefault>
+void gather_batched(const CellList& cl, const Kernel& k) {
+    using namespace pair_loop_detail;
+    const float r2max =
+        std::min(static_cast<float>(cl.grid().radius() * cl.grid().radius()), k.radius2());
+    const Vec3d size = cl.grid().cell_size();
+    const Index* order = cl.order().data();
+    const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
+    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+        NeighborBatch nb;
+        AdjacentCell adj[27];
         for (std::size_t c = r.begin(); c < r.end(); ++c) {
             if (cl.cell_begin(c) == cl.cell_end(c))
                 continue;
-            const int cx = static_cast<int>(c % dims[0]);
-            const int cy = static_cast<int>((c / dims[0]) % dims[1]);
-            const int cz = static_cast<int>(c / (std::size_t(dims[0]) * dims[1]));
-            int na = 0;
-            cl.for_each_adjacent_cell(cx, cy, cz, [&](std::size_t cell, const Vec3d& shift) {
-                if (cl.cell_begin(cell) == cl.cell_end(cell))
-                    return;
-                const Vec3d idx(double(cell % dims[0]), double((cell / dims[0]) % dims[1]),
-                                double(cell / (std::size_t(dims[0]) * dims[1])));
-                const Vec3d blo = lo + idx.cwiseProduct(size) - pad;
-                adj[na++] = {cl.cell_begin(cell), cl.fluid_end(cell), cl.cell_end(cell), shift, blo,
-                             blo + size + 2 * pad};
-            });
+            const int na = cl.adjacent(c, adj);
+            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
+                const Index i = order[a];
+                if (!k.active(i))
+                    continue;
+                const bool fluid_only = k.fluid_only(i);
+                typename Kernel::Acc acc;
+                k.begin(i, acc);
+                const float o[3] = {off[0][a], off[1][a], off[2][a]};
+                auto flusher = [&](int p) {
+                    return [&, p](NeighborBatch::Part& part) {
+                        pad(part, i);
+                        k.batch(i, acc, part, p);
+                        part.n = 0;
+                    };
+                };
+                auto flush0 = flusher(0), flush1 = flusher(1);
+                nb.part[0].n = nb.part[1].n = 0;
+                for (int n = 0; n < na; ++n) {
+                    if (box_distance2(o, adj[n], size) >= r2max)
+                        continue;
+                    collect<kSimd>(nb.part[0], adj[n].b, adj[n].f, i, o, adj[n].d, r2max, order,
+                                   off, flush0);
+                    if (!fluid_only)
+                        collect<kSimd>(nb.part[1], adj[n].f, adj[n].e, i, o, adj[n].d, r2max, order,
+                                       off, flush1);
+                }
+                if (nb.part[0].n)
+                    flush0(nb.part[0]);
+                if (nb.part[1].n)
+                    flush1(nb.part[1]);
+                k.end(i, acc);
+            }
+        }
+    });
+}
+
+template <class Kernel>
+void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
+    using namespace pair_loop_detail;
+    constexpr bool offsets = requires {
+        requires Kernel::kCellOffsets;
+    };
+    const Vec3d size = cl.grid().cell_size();
+    const auto order = cl.order();
+    const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
+    double r2max = cl.grid().radius() * cl.grid().radius();
+    if constexpr (requires { k.radius2(); })
+        r2max = std::min(r2max, double(k.radius2()));
+    const float r2maxf = static_cast<float>(r2max); // the cut-off of gather_batched
+    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+        AdjacentCell adj[27];
+        for (std::size_t c = r.begin(); c < r.end(); ++c) {
+            if (cl.cell_begin(c) == cl.cell_end(c))
+                continue;
+            const int na = cl.adjacent(c, adj);
             for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
                 const Index i = order[a];
                 if (!k.active(i))
@@ -64,32 +277,29 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                 typename Kernel::Acc acc;
                 k.begin(i, acc);
                 const Vec3d xi = pos[i];
+                const float o[3] = {off[0][a], off[1][a], off[2][a]};
                 for (int n = 0; n < na; ++n) {
-                    const Vec3d xs = xi - adj[n].shift;
                     // Skip a cell whose box lies beyond the radius: about a third of the 27.
-                    const Vec3d out =
-                        (adj[n].box_lo - xs).cwiseMax(xs - adj[n].box_hi).cwiseMax(0.0);
-                    if (out.squaredNorm() >= r2max)
+                    if (box_distance2(o, adj[n], size) >= r2max)
                         continue;
                     const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
                     const Vec3d& shift = adj[n].shift;
-                    if (shift.isZero(0.0)) {
-                        for (std::uint32_t b = adj[n].b; b < e; ++b) {
-                            const Index j = order[b];
-                            const Vec3d dx = xi - pos[j];
-                            const double r2 = dx.squaredNorm();
-                            if (r2 < r2max && j != i)
-                                k.pair(i, j, dx, r2, acc);
-                        }
-                    } else {
-                        // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the same
-                        // operands give exactly -dx, so pair terms stay antisymmetric to the
-                        // last bit across periodic boundaries too.
-                        for (std::uint32_t b = adj[n].b; b < e; ++b) {
-                            const Index j = order[b];
+                    for (std::uint32_t b = adj[n].b; b < e; ++b) {
+                        const Index j = order[b];
+                        if (j == i)
+                            continue;
+                        if constexpr (offsets) {
+                            float x, y, z, r2f;
+                            offset_dx(o, off, b, adj[n].d, x, y, z, r2f);
+                            if (r2f < r2maxf)
+                                k.pair(i, j, Vec3d(x, y, z), double(r2f), acc);
+                        } else {
+                            // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the
+                            // same operands give exactly -dx, so pair terms stay
+                            // antisymmetric to the last bit across periodic boundaries too.
                             const Vec3d dx = (xi - pos[j]) - shift;
                             const double r2 = dx.squaredNorm();
-                            if (r2 < r2max && j != i)
+                            if (r2 < r2max)
                                 k.pair(i, j, dx, r2, acc);
                         }
                     }
@@ -97,11 +307,7 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                 k.end(i, acc);
             }
         }
-    };
-    // 16 cells per task on large grids; small grids (a thin channel has a dozen cells) split down
-    // to one cell per task so that every thread gets work.
-    const std::size_t grain = std::clamp<std::size_t>(cl.cells() / 256, 1, 16);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cl.cells(), grain), body);
+    });
 }
 
 } // namespace sabo

@@ -156,6 +156,7 @@ public:
         sph_.alpha_h = sim.param("alpha_h");
         sph_.beta_h = sim.param("beta_h");
         kernel_ = WendlandC2(h_);
+        sph_const_ = SphConst(sph_, kernel_);
         limit_ = &sim.add_dt_limit("contact");
         // Contacts need neighbours up to sqrt(3) dp (a cell's corner); the kernel's 2h covers
         // that for coefh >= 1, a smaller coefh asks for it.
@@ -683,23 +684,24 @@ private:
         std::span<const Vec3f> vel;
         std::span<const float> rho, pres, eta;
         std::span<Vec3f> force;
-        double support2; ///< sph.forces' cut-off test (double)
-        float support2f; ///< hbp.forces' cut-off test (float)
+        float support2; ///< the cut-off test of sph.forces and hbp.forces (float)
         using Acc = Vec3f;
+        /// dx and r2 bit for bit as sph.forces sees the pair (from the other side).
+        static constexpr bool kCellOffsets = true;
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
         }
         bool fluid_only(Index) const { return true; }
         void begin(Index, Acc& a) const { a.setZero(); }
         void pair(Index k, Index j, const Vec3d& dx, double r2, Acc& a) const {
-            const float r2f = static_cast<float>(r2);
-            // The same cut-off tests as the fluid side's nodes, so no pair counts on one side.
-            if (r2 >= support2)
+            const float r2f = static_cast<float>(r2); // exact: the pair loop's float r2
+            // The same cut-off test as the fluid side's nodes, so no pair counts on one side.
+            if (!(r2f < support2))
                 return;
-            // Exactly minus sph_pair's pressure + AV term on j from k.
-            a += sph_solid_term(m.sph_, m.kernel_, dx, r2, vel[k], vel[j], rho[k], rho[j], pres[k],
-                                pres[j]);
-            if (!eta.empty() && (kind[k] == kBlock || m.viscous_walls_) && r2f < support2f) {
+            // Exactly minus sph.forces' pressure + AV term on j from k.
+            a += sph_solid_term(m.sph_const_, dx.cast<float>(), r2f, vel[k], vel[j], rho[k], rho[j],
+                                pres[k], pres[j]);
+            if (!eta.empty() && (kind[k] == kBlock || m.viscous_walls_)) {
                 // Exactly minus hbp.forces' no-slip wall term on j (Morris form with j's
                 // viscosity on both sides and the ghost velocity of k).
                 const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
@@ -722,7 +724,6 @@ private:
                       c.read<float>(pressure_),
                       viscous_ ? c.read<float>(viscosity_) : std::span<const float>{},
                       c.write<Vec3f>(fluid_force_),
-                      kernel_.support() * kernel_.support(),
                       static_cast<float>(kernel_.support() * kernel_.support())};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
     }
@@ -1397,6 +1398,7 @@ private:
     bool wall_force_ = false, viscous_ = false, viscous_walls_ = false;
     SphParams sph_;
     WendlandC2 kernel_;
+    SphConst sph_const_; ///< the pair constants of sph.forces (its pressure + viscosity terms)
     BlockSystem* sys_ = nullptr; ///< sim.shared<BlockSystem>("blocks")
     std::vector<LoadSpec> load_specs_;
     std::vector<Load> loads_;

@@ -262,6 +262,7 @@ private:
         std::span<Sym6> stress; ///< empty for the Morris form
         float support2;
         using Acc = Mat3f;
+        static constexpr bool kCellOffsets = true; ///< the separations of sph.forces
         bool active(Index i) const { return kind[i] == kFluid; }
         /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
         /// v_i (no contribution to the gradient).
@@ -367,6 +368,8 @@ private:
         std::span<Vec3f> accel;
         float support2, eta2, mass;
         using Acc = ForceAcc;
+        /// The separations of sph.forces, and of blocks.fluid's mirror of the wall term.
+        static constexpr bool kCellOffsets = true;
         bool active(Index i) const { return kind[i] == kFluid; }
         bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
         void begin(Index, Acc& a) const { a = {Vec3f::Zero(), Vec3f::Zero(), Vec3f::Zero()}; }

@@ -94,6 +94,7 @@ public:
         p_.B = p_.c0 * p_.c0 * p_.rho0 / p_.gamma;
         p_.mass = p_.rho0 * p_.dp * p_.dp * p_.dp;
         kernel_ = WendlandC2(p_.h);
+        consts_ = SphConst(p_, kernel_);
 
         sim.set_param("dp", p_.dp);
         sim.set_param("h", p_.h);
@@ -254,54 +255,61 @@ private:
                           });
     }
 
+    /// The fluid force pass on gather_batched: fluid i sees all neighbours (delta-SPH from the
+    /// fluid ones), boundary-like i only fluid neighbours (continuity).
     struct ForceKernel {
-        const SphParams& p;
-        const WendlandC2& w;
+        const SphConst& c;
         std::span<const std::uint8_t> kind;
-        std::span<const Vec3f> vel;
-        std::span<const float> rho, pres;
+        const float* vel;
+        const float* rho;
+        const float* pres;
         std::span<Vec3f> accel;
         std::span<float> drho, cv;
         Vec3f g;
-        double support2;
-        using Acc = SphPairTerms;
+        float support2;
+        using Acc = SphLanes;
         bool active(Index i) const { return kind[i] != static_cast<std::uint8_t>(Kind::excluded); }
-        /// Boundary-like particles interact with fluid only (continuity).
         bool fluid_only(Index i) const { return kind[i] != static_cast<std::uint8_t>(Kind::fluid); }
-        void begin(Index, Acc& a) const { a = Acc{}; }
-        void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
-            const bool fi = kind[i] == static_cast<std::uint8_t>(Kind::fluid);
-            const bool fj = kind[j] == static_cast<std::uint8_t>(Kind::fluid);
-            if ((!fi && !fj) || r2 >= support2)
-                return; // boundary-boundary pairs do not interact; another module may ask
-                        // the cell list for a radius beyond the kernel's 2h
-            sph_pair(p, w, dx, r2, vel[i], vel[j], rho[i], rho[j], pres[i], pres[j], fi, fj, a);
+        /// Another module may ask the cell list for a radius beyond the kernel's 2h.
+        float radius2() const { return support2; }
+        void begin(Index, Acc& a) const { a.clear(); }
+        void batch(Index i, Acc& a, const NeighborBatch::Part& part, int which) const {
+            const SphSelf si{vel[3 * i], vel[3 * i + 1], vel[3 * i + 2], rho[i], pres[i]};
+            const SphNeighbours nb{vel, rho, pres};
+            if (kind[i] != static_cast<std::uint8_t>(Kind::fluid))
+                sph_batch<false, false>(c, si, part, nb, a); // only fluid neighbours come here
+            else if (which == 0 && c.delta_coef != 0)
+                sph_batch<true, true>(c, si, part, nb, a);
+            else
+                sph_batch<true, false>(c, si, part, nb, a);
         }
         void end(Index i, const Acc& a) const {
+            const SphPairTerms t = a.reduce();
             const bool fi = kind[i] == static_cast<std::uint8_t>(Kind::fluid);
-            accel[i] += fi ? Vec3f(a.accel + g) : Vec3f::Zero();
-            drho[i] = a.drho;
-            cv[i] = a.cv;
+            accel[i] += fi ? Vec3f(t.accel + g) : Vec3f::Zero();
+            drho[i] = t.drho;
+            cv[i] = t.cv;
         }
     };
 
     void forces(NodeContext& c) {
-        ForceKernel k{p_,
-                      kernel_,
+        const auto vel = c.read<Vec3f>(velocity_);
+        ForceKernel k{consts_,
                       c.read<std::uint8_t>(kind_),
-                      c.read<Vec3f>(velocity_),
-                      c.read<float>(rho_),
-                      c.read<float>(pressure_),
+                      reinterpret_cast<const float*>(vel.data()),
+                      c.read<float>(rho_).data(),
+                      c.read<float>(pressure_).data(),
                       c.accum<Vec3f>(accel_),
                       c.write<float>(drho_),
                       c.write<float>(cv_),
                       p_.gravity.cast<float>(),
-                      kernel_.support() * kernel_.support()};
-        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+                      static_cast<float>(kernel_.support() * kernel_.support())};
+        gather_batched(sim_->cells(), k);
     }
 
     SphParams p_;
     WendlandC2 kernel_;
+    SphConst consts_;
     double rho_min_ = 0.7, rho_max_ = 1.3;
     std::vector<Fill> fills_;
     Simulation* sim_ = nullptr;

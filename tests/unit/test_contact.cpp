@@ -168,9 +168,11 @@ TEST_CASE("fluid-solid pair terms are exactly opposite (pressure, viscosity, HBP
         const Vec3f vj(u(rng), u(rng), u(rng)), vk(u(rng), u(rng), u(rng));
         const float rj = 1000 + 30 * u(rng), rk = 1000 + 30 * std::abs(u(rng));
         const float pj = tait_pressure(p, rj), pk = tait_pressure(p, rk);
-        SphPairTerms o;
-        sph_pair(p, w, dx, r2, vj, vk, rj, rk, pj, pk, true, false, o);
-        const Vec3f solid = sph_solid_term(p, w, -dx, r2, vk, vj, rk, rj, pk, pj);
+        const SphConst sc(p, w);
+        const Vec3f dxf = dx.cast<float>();
+        const float r2f = sph_dot(dxf.x(), dxf.y(), dxf.z(), dxf.x(), dxf.y(), dxf.z());
+        const SphPairTerms o = sph_pair(sc, dxf, vj, vk, rj, rk, pj, pk, true, false);
+        const Vec3f solid = sph_solid_term(sc, -dxf, r2f, vk, vj, rk, rj, pk, pj);
         CHECK(solid == -o.accel);
         // hbp's no-slip wall term on j and its reaction on k (same arguments, same order).
         const float F = w.grad_factor(std::sqrt(static_cast<float>(r2)));

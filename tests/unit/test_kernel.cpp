@@ -43,9 +43,10 @@ TEST_CASE("two-particle momentum exchange is equal and opposite") {
     WendlandC2 w(p.h);
     const Vec3d dx(0.007, -0.003, 0.004);                      // r_i - r_j
     const Vec3f vi(-0.3f, 0.1f, -0.2f), vj(0.2f, -0.4f, 0.1f); // approaching: AV active
-    SphPairTerms ti, tj;
-    sph_pair(p, w, dx, dx.squaredNorm(), vi, vj, 1003.f, 998.f, 41.f, -12.f, true, true, ti);
-    sph_pair(p, w, -dx, dx.squaredNorm(), vj, vi, 998.f, 1003.f, -12.f, 41.f, true, true, tj);
+    const SphConst c(p, w);
+    const Vec3f dxf = dx.cast<float>();
+    const SphPairTerms ti = sph_pair(c, dxf, vi, vj, 1003.f, 998.f, 41.f, -12.f, true, true);
+    const SphPairTerms tj = sph_pair(c, -dxf, vj, vi, 998.f, 1003.f, -12.f, 41.f, true, true);
     // Equal masses: the one-sided evaluations from i and from j give opposite accelerations to
     // round-off. Each term is built from sign-symmetric float products, so the bound is exact.
     CHECK((ti.accel + tj.accel).norm() == 0.0f);
