@@ -88,7 +88,8 @@ public:
             Buffer next = allocate(cap * element_size());
             if (size_ > 0)
                 std::memcpy(next.get(), data_.get(), size_ * element_size());
-            std::memset(next.get() + size_ * element_size(), 0, (cap - size_) * element_size());
+            // Only the new values are zeroed: spare capacity stays untouched (not resident).
+            std::memset(next.get() + size_ * element_size(), 0, (n - size_) * element_size());
             data_ = std::move(next);
             capacity_ = cap;
         } else if (n > size_) {
@@ -99,6 +100,16 @@ public:
     void swap_storage(Field& other) {
         std::swap(data_, other.data_);
         std::swap(capacity_, other.capacity_);
+    }
+    /// Drops spare capacity (after set-up, when the particle count is known).
+    void shrink_to_fit() {
+        if (capacity_ == size_)
+            return;
+        Buffer next = allocate(size_ * element_size());
+        if (size_ > 0)
+            std::memcpy(next.get(), data_.get(), size_ * element_size());
+        data_ = std::move(next);
+        capacity_ = size_;
     }
 
 private:

@@ -71,30 +71,33 @@ void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
             f.resize(keep);
             continue;
         }
+        // One scratch buffer for every field (the largest element size), kept across calls: no
+        // allocation per sort, and no spare copy of each field size in memory.
         const std::size_t es = f.element_size();
-        // Reuse a scratch buffer of this element size across calls: no allocation per sort.
-        Field* scratch = nullptr;
-        for (auto& s : scratch_)
-            if (s.element_size() == es)
-                scratch = &s;
-        if (!scratch) {
-            scratch_.emplace_back("scratch", f.spec(), "engine");
-            scratch = &scratch_.back();
-        }
-        scratch->resize(keep);
+        if (scratch_.size() < keep * es)
+            scratch_.resize(keep * es);
         const std::byte* src = f.raw();
-        std::byte* dst = scratch->raw();
+        std::byte* dst = scratch_.data();
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep, 4096),
                           [&](const tbb::blocked_range<std::size_t>& r) {
                               for (std::size_t i = r.begin(); i < r.end(); ++i)
                                   std::memcpy(dst + i * es, src + std::size_t(order[i]) * es, es);
                           });
-        f.swap_storage(*scratch);
         f.resize(keep);
-        scratch->resize(0);
+        std::byte* back = f.raw();
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep * es, 1 << 16),
+                          [&](const tbb::blocked_range<std::size_t>& r) {
+                              std::memcpy(back + r.begin(), dst + r.begin(), r.size());
+                          });
     }
     n_ = keep;
     ++generation_;
+}
+
+void ParticleStore::shrink_to_fit() {
+    for (auto& f : fields_)
+        f.shrink_to_fit();
+    scratch_ = {};
 }
 
 std::size_t ParticleStore::bytes() const {

@@ -43,6 +43,8 @@ public:
     std::span<Vec3d> positions() { return get<Vec3d>(pos_); }
     std::span<const Vec3d> positions() const { return get<Vec3d>(pos_); }
 
+    /// Drops every field's spare capacity and the sort's scratch (after set-up).
+    void shrink_to_fit();
     /// Bytes held by all fields (for memory estimates).
     std::size_t bytes() const;
     /// Changes whenever particle indices change (add, permute): a module that keeps index
@@ -51,7 +53,7 @@ public:
 
 private:
     std::vector<Field> fields_;
-    std::vector<Field> scratch_; // one per element size, reused by permute
+    std::vector<std::byte> scratch_; // reused by permute
     std::map<std::string, FieldId> by_name_;
     std::size_t n_ = 0;
     std::uint64_t next_id_ = 0;

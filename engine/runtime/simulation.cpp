@@ -4,6 +4,8 @@
 #include "core/log.hpp"
 #include "runtime/signals.hpp"
 
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 #include <unistd.h>
 
@@ -11,6 +13,8 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <functional>
+#include <numeric>
 
 namespace sabo {
 
@@ -161,6 +165,7 @@ void Simulation::setup() {
     if (!std::isfinite(dt_initial_) || !(dt_initial_ > 0))
         throw Error(config_.file() + ": no enabled module gives an initial time step");
     dt_ = dt_initial_;
+    store_.shrink_to_fit(); // the particle count is known now: fields hold exactly it
     global("dt_initial") = dt_initial_;
     global("dt_next") = dt_initial_;
     build_graphs();
@@ -244,13 +249,34 @@ Snapshot Simulation::make_snapshot() {
     Snapshot s;
     s.time = time_;
     s.index = snapshot_index_++;
+    // The rows to write: every particle but the excluded ones (which the next re-sort drops).
+    // The copies below run in parallel: the step waits for them, the writer thread does the rest.
     const auto kinds = store_.kinds();
-    std::vector<Index> rows;
-    rows.reserve(store_.size());
-    for (std::size_t i = 0; i < store_.size(); ++i)
-        if (kinds[i] != static_cast<std::uint8_t>(Kind::excluded))
-            rows.push_back(static_cast<Index>(i));
+    const std::size_t excluded = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, store_.size(), 1 << 14), std::size_t(0),
+        [&](const tbb::blocked_range<std::size_t>& r, std::size_t c) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i)
+                c += kinds[i] == static_cast<std::uint8_t>(Kind::excluded);
+            return c;
+        },
+        std::plus<>());
+    std::vector<Index> rows(store_.size() - excluded);
+    if (excluded == 0) {
+        std::iota(rows.begin(), rows.end(), Index(0));
+    } else {
+        std::size_t k = 0;
+        for (std::size_t i = 0; i < store_.size(); ++i)
+            if (kinds[i] != static_cast<std::uint8_t>(Kind::excluded))
+                rows[k++] = static_cast<Index>(i);
+    }
     const std::size_t n = rows.size();
+    auto parallel_rows = [n](auto&& f) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+                          [&](const tbb::blocked_range<std::size_t>& r) {
+                              for (std::size_t k = r.begin(); k < r.end(); ++k)
+                                  f(k);
+                          });
+    };
 
     auto add = [&](const std::string& name, FieldType t, std::size_t comps) -> std::byte* {
         SnapshotArray a;
@@ -265,9 +291,10 @@ Snapshot Simulation::make_snapshot() {
     // Vectors are written as N x 3 float64 whatever their storage precision.
     auto copy_vec3 = [&](auto v, const std::string& name) {
         auto* d = reinterpret_cast<double*>(add(name, FieldType::f64, 3));
-        for (std::size_t k = 0; k < n; ++k)
+        parallel_rows([&](std::size_t k) {
             for (int c = 0; c < 3; ++c)
                 d[3 * k + c] = static_cast<double>(v[rows[k]][c]);
+        });
     };
     auto copy_field = [&](const Field& f, const std::string& name) {
         const std::byte* src = f.raw();
@@ -281,8 +308,9 @@ Snapshot Simulation::make_snapshot() {
         default: {
             const std::size_t es = f.element_size();
             std::byte* d = add(name, f.spec().type, 1);
-            for (std::size_t k = 0; k < n; ++k)
+            parallel_rows([&](std::size_t k) {
                 std::memcpy(d + k * es, src + std::size_t(rows[k]) * es, es);
+            });
         }
         }
     };
@@ -303,8 +331,7 @@ Snapshot Simulation::make_snapshot() {
         copy_field(fld, fld.spec().output_name.empty() ? fld.name() : fld.spec().output_name);
     }
     auto* conn = reinterpret_cast<std::int32_t*>(add("connectivity", FieldType::i32, 1));
-    for (std::size_t k = 0; k < n; ++k)
-        conn[k] = static_cast<std::int32_t>(k);
+    parallel_rows([&](std::size_t k) { conn[k] = static_cast<std::int32_t>(k); });
     profiler_.record_engine("engine.snapshot_copy", t0, now_ns());
     return s;
 }
