@@ -51,13 +51,16 @@ r = run_json(d)
 c.check(r["excluded_particles"] == 0, "floating block: no fluid particle excluded")
 
 # --- Sinking: density 2400 goes down and rests on the floor ---------------------------------
-d, path = variant("sink", [("density = 500.0", "density = 2400.0"), ("end_time = 2.0", "end_time = 0.9")])
+# It lands at about 0.42 s and settles chaotically: a 5 % change of the CFL number moves its
+# speed over 0.7-0.9 s between 1.8e-3 and 5.2e-3 m/s (1.9e-3 and 4.8e-3 before the SIMD force
+# pass). Over 1.3-1.5 s it is below 3e-4 m/s in all of them, so rest is judged there.
+d, path = variant("sink", [("density = 500.0", "density = 2400.0"), ("end_time = 2.0", "end_time = 1.5")])
 run(["run", path, "--out", d, "--quiet"])
 b = block_rows(d)
 t = np.array(b["time_s"])
 z = np.array(b["z_m"])
 v = np.linalg.norm(np.stack([b["vx_m_s"], b["vy_m_s"], b["vz_m_s"]], axis=1), axis=1)
-rest = t >= 0.7
+rest = t >= 1.3
 dp = 0.02
 c.check(np.all(np.abs(z[rest] - 0.1) < 0.01 * dp),
         f"sinking block rests on the floor: centre at {z[-1]:.5f} m vs 0.1 m (within 0.01 dp)")
