@@ -437,17 +437,20 @@ bool Simulation::run() {
             m->sample(*this);
         next_sample_ = sample_interval_;
         output();
+        // Round-off allowances relative to each interval (one relative to the end time would
+        // swallow whole intervals when the end is far away, as in a benchmark's open end).
         const double eps = 1e-9 * end_time_;
+        const double eps_sample = 1e-9 * sample_interval_, eps_output = 1e-9 * output_interval_;
         while (time_ < end_time_ - eps && (!options_.max_steps || step_ < *options_.max_steps) &&
                stop_signal() == 0) {
             one_step();
-            if (time_ >= next_sample_ - eps) {
+            if (time_ >= next_sample_ - eps_sample) {
                 for (auto& m : modules_)
                     m->sample(*this);
-                while (next_sample_ <= time_ + eps)
+                while (next_sample_ <= time_ + eps_sample)
                     next_sample_ += sample_interval_;
             }
-            if (time_ >= next_output_ - eps)
+            if (time_ >= next_output_ - eps_output)
                 output();
             progress(false);
         }
