@@ -86,6 +86,32 @@ template <class Body> void for_cells(const CellList& cl, Body&& body) {
                       [&](const tbb::blocked_range<std::size_t>& r) { body(r); });
 }
 
+/// The skeleton of both drivers: parallel over cells, for each active particle i (CSR slot a)
+/// of a cell: the kernel's begin, body(scratch, i, a, fluid_only, adj, na, acc), its end.
+/// Scratch is per task (the batched driver's NeighborBatch).
+template <class Scratch, class Kernel, class Body>
+void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
+    const Index* order = cl.order().data();
+    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+        Scratch scratch;
+        AdjacentCell adj[27];
+        for (std::size_t c = r.begin(); c < r.end(); ++c) {
+            if (cl.cell_begin(c) == cl.cell_end(c))
+                continue;
+            const int na = cl.adjacent(c, adj);
+            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
+                const Index i = order[a];
+                if (!k.active(i))
+                    continue;
+                typename Kernel::Acc acc;
+                k.begin(i, acc);
+                body(scratch, i, a, k.fluid_only(i), adj, na, acc);
+                k.end(i, acc);
+            }
+        }
+    });
+}
+
 /// The float separation of slot s from particle i (offset o): exactly what both drivers use.
 inline void offset_dx(const float o[3], const float* const off[3], std::uint32_t s, const Vec3f& d,
                       float& dx, float& dy, float& dz, float& r2) {
@@ -207,47 +233,37 @@ void gather_batched(const CellList& cl, const Kernel& k) {
     const Vec3d size = cl.grid().cell_size();
     const Index* order = cl.order().data();
     const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
-    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+    struct Scratch {
         NeighborBatch nb;
-        AdjacentCell adj[27];
-        for (std::size_t c = r.begin(); c < r.end(); ++c) {
-            if (cl.cell_begin(c) == cl.cell_end(c))
+    };
+    auto body = [&](Scratch& sc, Index i, std::uint32_t a, bool fluid_only, const AdjacentCell* adj,
+                    int na, typename Kernel::Acc& acc) {
+        NeighborBatch& nb = sc.nb;
+        const float o[3] = {off[0][a], off[1][a], off[2][a]};
+        auto flusher = [&](int p) {
+            return [&, p](NeighborBatch::Part& part) {
+                pad(part, i);
+                k.batch(i, acc, part, p);
+                part.n = 0;
+            };
+        };
+        auto flush0 = flusher(0), flush1 = flusher(1);
+        nb.part[0].n = nb.part[1].n = 0;
+        for (int n = 0; n < na; ++n) {
+            if (box_distance2(o, adj[n], size) >= r2max)
                 continue;
-            const int na = cl.adjacent(c, adj);
-            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
-                const Index i = order[a];
-                if (!k.active(i))
-                    continue;
-                const bool fluid_only = k.fluid_only(i);
-                typename Kernel::Acc acc;
-                k.begin(i, acc);
-                const float o[3] = {off[0][a], off[1][a], off[2][a]};
-                auto flusher = [&](int p) {
-                    return [&, p](NeighborBatch::Part& part) {
-                        pad(part, i);
-                        k.batch(i, acc, part, p);
-                        part.n = 0;
-                    };
-                };
-                auto flush0 = flusher(0), flush1 = flusher(1);
-                nb.part[0].n = nb.part[1].n = 0;
-                for (int n = 0; n < na; ++n) {
-                    if (box_distance2(o, adj[n], size) >= r2max)
-                        continue;
-                    collect<kSimd>(nb.part[0], adj[n].b, adj[n].f, i, o, adj[n].d, r2max, order,
-                                   off, flush0);
-                    if (!fluid_only)
-                        collect<kSimd>(nb.part[1], adj[n].f, adj[n].e, i, o, adj[n].d, r2max, order,
-                                       off, flush1);
-                }
-                if (nb.part[0].n)
-                    flush0(nb.part[0]);
-                if (nb.part[1].n)
-                    flush1(nb.part[1]);
-                k.end(i, acc);
-            }
+            collect<kSimd>(nb.part[0], adj[n].b, adj[n].f, i, o, adj[n].d, r2max, order, off,
+                           flush0);
+            if (!fluid_only)
+                collect<kSimd>(nb.part[1], adj[n].f, adj[n].e, i, o, adj[n].d, r2max, order, off,
+                               flush1);
         }
-    });
+        if (nb.part[0].n)
+            flush0(nb.part[0]);
+        if (nb.part[1].n)
+            flush1(nb.part[1]);
+    };
+    for_active_particles<Scratch>(cl, k, body);
 }
 
 template <class Kernel>
@@ -263,51 +279,39 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
     if constexpr (requires { k.radius2(); })
         r2max = std::min(r2max, double(k.radius2()));
     const float r2maxf = static_cast<float>(r2max); // the cut-off of gather_batched
-    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
-        AdjacentCell adj[27];
-        for (std::size_t c = r.begin(); c < r.end(); ++c) {
-            if (cl.cell_begin(c) == cl.cell_end(c))
+    struct Scratch {};
+    auto body = [&](Scratch&, Index i, std::uint32_t a, bool fluid_only, const AdjacentCell* adj,
+                    int na, typename Kernel::Acc& acc) {
+        const Vec3d xi = pos[i];
+        const float o[3] = {off[0][a], off[1][a], off[2][a]};
+        for (int n = 0; n < na; ++n) {
+            // Skip a cell whose box lies beyond the radius: about a third of the 27.
+            if (box_distance2(o, adj[n], size) >= r2max)
                 continue;
-            const int na = cl.adjacent(c, adj);
-            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
-                const Index i = order[a];
-                if (!k.active(i))
+            const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
+            const Vec3d& shift = adj[n].shift;
+            for (std::uint32_t b = adj[n].b; b < e; ++b) {
+                const Index j = order[b];
+                if (j == i)
                     continue;
-                const bool fluid_only = k.fluid_only(i);
-                typename Kernel::Acc acc;
-                k.begin(i, acc);
-                const Vec3d xi = pos[i];
-                const float o[3] = {off[0][a], off[1][a], off[2][a]};
-                for (int n = 0; n < na; ++n) {
-                    // Skip a cell whose box lies beyond the radius: about a third of the 27.
-                    if (box_distance2(o, adj[n], size) >= r2max)
-                        continue;
-                    const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
-                    const Vec3d& shift = adj[n].shift;
-                    for (std::uint32_t b = adj[n].b; b < e; ++b) {
-                        const Index j = order[b];
-                        if (j == i)
-                            continue;
-                        if constexpr (offsets) {
-                            float x, y, z, r2f;
-                            offset_dx(o, off, b, adj[n].d, x, y, z, r2f);
-                            if (r2f < r2maxf)
-                                k.pair(i, j, Vec3d(x, y, z), double(r2f), acc);
-                        } else {
-                            // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the
-                            // same operands give exactly -dx, so pair terms stay
-                            // antisymmetric to the last bit across periodic boundaries too.
-                            const Vec3d dx = (xi - pos[j]) - shift;
-                            const double r2 = dx.squaredNorm();
-                            if (r2 < r2max)
-                                k.pair(i, j, dx, r2, acc);
-                        }
-                    }
+                if constexpr (offsets) {
+                    float x, y, z, r2f;
+                    offset_dx(o, off, b, adj[n].d, x, y, z, r2f);
+                    if (r2f < r2maxf)
+                        k.pair(i, j, Vec3d(x, y, z), double(r2f), acc);
+                } else {
+                    // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the same
+                    // operands give exactly -dx, so pair terms stay antisymmetric to the last
+                    // bit across periodic boundaries too.
+                    const Vec3d dx = (xi - pos[j]) - shift;
+                    const double r2 = dx.squaredNorm();
+                    if (r2 < r2max)
+                        k.pair(i, j, dx, r2, acc);
                 }
-                k.end(i, acc);
             }
         }
-    });
+    };
+    for_active_particles<Scratch>(cl, k, body);
 }
 
 } // namespace sabo
