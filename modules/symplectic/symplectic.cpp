@@ -31,7 +31,6 @@ public:
         rho_ = sph_fields::rho(d);
         accel_ = sph_fields::accel(d);
         drho_ = sph_fields::drho(d);
-        pos_n_ = d.field("position_n", {.type = FieldType::vec3d});
         vel_n_ = d.field("velocity_n", {.type = FieldType::vec3f});
         rho_n_ = d.field("rho_n", {.type = FieldType::f32});
         pos_ = d.store().position_field();
@@ -43,13 +42,9 @@ public:
             n.writes(field_res("position")).writes(field_res("velocity")).writes(field_res("rho"));
             n.reads(field_res("kind"));
             if (ph == Phase::predictor)
-                n.writes(field_res("position_n"))
-                    .writes(field_res("velocity_n"))
-                    .writes(field_res("rho_n"));
+                n.writes(field_res("velocity_n")).writes(field_res("rho_n"));
             else
-                n.reads(field_res("position_n"))
-                    .reads(field_res("velocity_n"))
-                    .reads(field_res("rho_n"));
+                n.reads(field_res("velocity_n")).reads(field_res("rho_n"));
             n.body = [this](NodeContext& c) { integrate(c); };
         }
         // A separate node, so that integration (which only reads kind) can overlap the CFL
@@ -72,16 +67,16 @@ private:
         auto kind = c.read<std::uint8_t>(kind_);
         auto acc = c.read<Vec3f>(accel_);
         auto drho = c.read<float>(drho_);
-        // The predictor saves state n; the corrector only reads it.
-        std::span<Vec3d> save_p;
+        // The predictor saves v^n and rho^n; the corrector only reads them. Positions need no
+        // copy: r^{n+1} = r^n + dt/2 (v^n + v^{n+1}) is r^{n+1/2} + dt/2 v^{n+1}, and
+        // r^{n+1/2} = r^n + dt/2 v^n is what the predictor left (the same in exact arithmetic,
+        // 24 B per particle less).
         std::span<Vec3f> save_v;
         std::span<float> save_r;
         if (pred) {
-            save_p = c.write<Vec3d>(pos_n_);
             save_v = c.write<Vec3f>(vel_n_);
             save_r = c.write<float>(rho_n_);
         }
-        const auto pn = pred ? std::span<const Vec3d>(save_p) : c.read<Vec3d>(pos_n_);
         const auto vn = pred ? std::span<const Vec3f>(save_v) : c.read<Vec3f>(vel_n_);
         const auto rn = pred ? std::span<const float>(save_r) : c.read<float>(rho_n_);
         const Domain& dom = sim_->domain();
@@ -96,17 +91,16 @@ private:
                     save_r[i] = rho[i];
                     rho[i] = rn[i] + 0.5f * dtf * drho[i];
                     if (fluid) {
-                        save_p[i] = pos[i];
                         save_v[i] = vel[i];
                         vel[i] = vn[i] + (0.5f * dtf) * acc[i];
-                        pos[i] = dom.wrap(pn[i] + (0.5 * dt) * vn[i].cast<double>());
+                        pos[i] = dom.wrap(pos[i] + (0.5 * dt) * vn[i].cast<double>());
                     }
                 } else {
                     const float eps = -(drho[i] / rho[i]) * dtf;
                     rho[i] = rn[i] * (2.0f - eps) / (2.0f + eps);
                     if (fluid) {
                         vel[i] = vn[i] + dtf * acc[i];
-                        pos[i] = dom.wrap(pn[i] + (0.5 * dt) * (vn[i] + vel[i]).cast<double>());
+                        pos[i] = dom.wrap(pos[i] + (0.5 * dt) * vel[i].cast<double>());
                     }
                 }
             }
@@ -130,8 +124,7 @@ private:
 
     Simulation* sim_ = nullptr;
     float rho_min_ = 0, rho_max_ = 0;
-    FieldId vel_ = 0, rho_ = 0, accel_ = 0, drho_ = 0, pos_n_ = 0, vel_n_ = 0, rho_n_ = 0, pos_ = 0,
-            kind_ = 0;
+    FieldId vel_ = 0, rho_ = 0, accel_ = 0, drho_ = 0, vel_n_ = 0, rho_n_ = 0, pos_ = 0, kind_ = 0;
 };
 
 } // namespace
