@@ -71,24 +71,33 @@ void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
             f.resize(keep);
             continue;
         }
-        // One scratch buffer for every field (the largest element size), kept across calls: no
-        // allocation per sort, and no spare copy of each field size in memory.
+        // Component by component (a vector field is three scalars of 4 or 8 bytes): reading
+        // component c of the old rows and writing component c of the new ones touch no other
+        // component, so one scratch of a scalar per particle (8 B, kept across calls) serves
+        // every field, in place.
         const std::size_t es = f.element_size();
-        if (scratch_.size() < keep * es)
-            scratch_.resize(keep * es);
-        const std::byte* src = f.raw();
-        std::byte* dst = scratch_.data();
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep, 4096),
-                          [&](const tbb::blocked_range<std::size_t>& r) {
-                              for (std::size_t i = r.begin(); i < r.end(); ++i)
-                                  std::memcpy(dst + i * es, src + std::size_t(order[i]) * es, es);
-                          });
+        const bool vec = f.spec().type == FieldType::vec3d || f.spec().type == FieldType::vec3f;
+        const std::size_t cs = vec ? es / 3 : es, nc = vec ? 3 : 1;
+        if (scratch_.size() < keep * cs)
+            scratch_.resize(keep * cs);
+        std::byte* base = f.raw();
+        std::byte* tmp = scratch_.data();
+        for (std::size_t c = 0; c < nc; ++c) {
+            const std::byte* src = base + c * cs;
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep, 4096),
+                              [&](const tbb::blocked_range<std::size_t>& r) {
+                                  for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                      std::memcpy(tmp + i * cs, src + std::size_t(order[i]) * es,
+                                                  cs);
+                              });
+            std::byte* dst = base + c * cs;
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep, 4096),
+                              [&](const tbb::blocked_range<std::size_t>& r) {
+                                  for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                      std::memcpy(dst + i * es, tmp + i * cs, cs);
+                              });
+        }
         f.resize(keep);
-        std::byte* back = f.raw();
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keep * es, 1 << 16),
-                          [&](const tbb::blocked_range<std::size_t>& r) {
-                              std::memcpy(back + r.begin(), dst + r.begin(), r.size());
-                          });
     }
     n_ = keep;
     ++generation_;

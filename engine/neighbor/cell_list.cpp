@@ -69,6 +69,10 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
     chunk_base_.assign(nchunks + 1, 0);
     for (std::size_t ch = 0; ch < nchunks; ++ch)
         chunk_base_[ch + 1] = chunk_base_[ch] + (chunk_hi_[ch] - chunk_lo_[ch]);
+    // Room for the spans to widen as the flow mixes (up to twice a grid's worth) without
+    // reallocating inside a step.
+    if (chunk_counts_.capacity() < chunk_base_[nchunks])
+        chunk_counts_.reserve(std::max<std::size_t>(chunk_base_[nchunks], 2 * nb));
     chunk_counts_.assign(chunk_base_[nchunks], 0);
     tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
         std::uint32_t* cnt = chunk_counts_.data() + chunk_base_[ch];
