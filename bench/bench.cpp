@@ -1,13 +1,16 @@
 // sabo_bench: fixed-step throughput of a case at thread counts 1..cores (or a given list), with
 // per-node times, so a many-core run shows which node stops scaling. Writes JSON and a table.
 //
-// Per thread count: set-up, warm-up steps, then `repeat` timed segments of `steps` steps; the
-// figures are the median segment's. Memory is the steady-state peak (the peak resident set
-// is reset after the warm-up, so set-up transients do not count), per particle, with and
-// without the process's resident size before the case was read (shared libraries: about 12 MB).
-// Candidates and neighbours per fluid particle come from a counting pass over the final cell
-// list, not from the timed steps. --output-interval also times the whole run loop with
-// snapshots written at that simulated interval against the same loop without output.
+// Each thread count runs in a child process of the bench (its own memory figures): set-up,
+// warm-up steps, then `repeat` timed segments of `steps` steps; the figures are the median
+// segment's, and the parent prints a summary with the parallel efficiency. Memory is the
+// steady-state peak (the peak resident set is reset after the warm-up, so set-up transients do
+// not count), per particle, with and without the process's resident size before the case was
+// read (shared libraries: about 12 MB). Candidates and neighbours per fluid particle come from a
+// counting pass over the final cell list, not from the timed steps. --output-interval also times
+// the whole run loop with snapshots written at that simulated interval against the same loop
+// without output.
+#include "app/process.hpp"
 #include "core/log.hpp"
 #include "neighbor/pair_loop.hpp"
 #include "runtime/simulation.hpp"
@@ -23,6 +26,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <unistd.h>
 
@@ -131,21 +135,89 @@ int main(int argc, char** argv) {
                    "fastest of each) with a snapshot every this many simulated seconds against "
                    "the same loop without output");
     app.add_option("--json", json_file, "Write results as JSON here");
+    std::string result_toml; // child mode: one thread count, its result table written here
+    app.add_option("--result-toml", result_toml)->group("");
     CLI11_PARSE(app, argc, argv);
     if (threads.empty())
         for (int t = 1; t <= tbb::info::default_concurrency(); ++t)
             threads.push_back(t);
     spdlog::set_level(spdlog::level::warn);
+
+    if (result_toml.empty()) {
+        // Parent: each thread count in its own process, so that its memory figures are its
+        // own (a second simulation in one process inherits the first's heap layout: +7 MB).
+        std::printf("case %s, %d x %lld steps after %lld warm-up (median segment), executor %s\n",
+                    case_file.c_str(), repeat, steps, warmup, executor.c_str());
+        std::fflush(stdout);
+        toml::array results;
+        double base = 0;
+        const auto tmp =
+            std::filesystem::temp_directory_path() / ("sabo_bench_" + std::to_string(::getpid()));
+        std::filesystem::create_directories(tmp);
+        for (int n : threads) {
+            std::vector<std::string> args{self_exe(),   case_file,
+                                          "--steps",    std::to_string(steps),
+                                          "--repeat",   std::to_string(repeat),
+                                          "--warmup",   std::to_string(warmup),
+                                          "--threads",  std::to_string(n),
+                                          "--executor", executor};
+            for (const auto& s : sets)
+                args.insert(args.end(), {"--set", s});
+            if (output_interval > 0)
+                args.insert(args.end(), {"--output-interval", std::to_string(output_interval)});
+            const auto res = tmp / ("threads_" + std::to_string(n) + ".toml");
+            const auto log = tmp / ("threads_" + std::to_string(n) + ".log");
+            args.insert(args.end(), {"--result-toml", res.string()});
+            const int rc = run_child(args, log);
+            std::ifstream in(log);
+            std::printf("%s", std::string(std::istreambuf_iterator<char>(in), {}).c_str());
+            std::fflush(stdout);
+            if (rc != 0) {
+                std::fprintf(stderr, "sabo_bench: the run with %d threads failed (exit %d)\n", n,
+                             rc);
+                std::filesystem::remove_all(tmp);
+                return 1;
+            }
+            toml::table r = toml::parse_file(res.string());
+            const double pss = r["particle_steps_per_second"].value_or(0.0);
+            if (n == threads.front())
+                base = pss / n;
+            r.insert_or_assign("parallel_efficiency", pss / (base * n));
+            results.push_back(std::move(r));
+        }
+        std::filesystem::remove_all(tmp);
+        std::printf("\nthreads  particle-steps/s  fluid p-steps/s  efficiency  steady peak RSS  "
+                    "B/particle  above libraries\n");
+        for (const auto& e : results) {
+            const toml::table& r = *e.as_table();
+            std::printf("%7lld  %16.4g  %15.4g  %10.2f  %12.1f MB  %10.0f  %15.0f\n",
+                        static_cast<long long>(r["threads"].value_or(0)),
+                        r["particle_steps_per_second"].value_or(0.0),
+                        r["fluid_particle_steps_per_second"].value_or(0.0),
+                        r["parallel_efficiency"].value_or(0.0),
+                        r["steady_peak_rss_bytes"].value_or(0.0) / 1e6,
+                        r["bytes_per_particle"].value_or(0.0),
+                        r["bytes_per_particle_above_libraries"].value_or(0.0));
+        }
+        if (!json_file.empty()) {
+            toml::table out{
+                {"case", case_file}, {"executor", executor}, {"results", std::move(results)}};
+            write_file_atomic(json_file, to_json(out));
+            std::printf("\nwrote %s\n", json_file.c_str());
+        }
+        return 0;
+    }
+    if (threads.size() != 1) {
+        std::fprintf(stderr, "sabo_bench: --result-toml takes one thread count\n");
+        return 2;
+    }
     const std::size_t rss_base = rss_now_and_peak().first; // libraries, before any case
 
     try {
         Registry reg;
         register_builtin_modules(reg);
-        toml::array results;
-        std::printf("case %s, %d x %lld steps after %lld warm-up (median segment), executor %s\n",
-                    case_file.c_str(), repeat, steps, warmup, executor.c_str());
-        double base = 0;
-        for (int n : threads) {
+        const int n = threads.front();
+        {
             tbb::global_control gc(tbb::global_control::max_allowed_parallelism,
                                    static_cast<std::size_t>(n));
             tbb::task_arena arena(n);
@@ -174,8 +246,6 @@ int main(int argc, char** argv) {
                 const double np = static_cast<double>(sim.store().size());
                 const double nf = static_cast<double>(sim.store().count(Kind::fluid));
                 const double pss = np * double(steps) / secs;
-                if (n == threads.front())
-                    base = pss / n;
                 const NeighbourCounts nc = count_neighbours(sim);
                 r.insert("threads", n);
                 r.insert("particles", static_cast<std::int64_t>(np));
@@ -189,7 +259,6 @@ int main(int argc, char** argv) {
                 r.insert("segment_seconds", std::move(all));
                 r.insert("particle_steps_per_second", pss);
                 r.insert("fluid_particle_steps_per_second", nf * double(steps) / secs);
-                r.insert("parallel_efficiency", pss / (base * n));
                 r.insert("steady_peak_rss_bytes", static_cast<std::int64_t>(peak));
                 r.insert("peak_rss_includes_setup", !reset);
                 r.insert("rss_before_case_bytes", static_cast<std::int64_t>(rss_base));
@@ -214,8 +283,8 @@ int main(int argc, char** argv) {
                             n, np, nf, secs, steps);
                 for (double s : seg)
                     std::printf(" %.3f", s);
-                std::printf(")\n  total %.4g particle-steps/s (fluid %.4g), efficiency %.2f\n", pss,
-                            nf * double(steps) / secs, pss / (base * n));
+                std::printf(")\n  total %.4g particle-steps/s (fluid %.4g)\n", pss,
+                            nf * double(steps) / secs);
                 std::printf("  steady peak RSS %.1f MB: %.0f B/particle, %.0f B/particle above "
                             "the %.1f MB before the case%s\n",
                             peak / 1e6, double(peak) / np, double(peak - rss_base) / np,
@@ -276,13 +345,9 @@ int main(int argc, char** argv) {
                                                    {"throughput_drop", drop}});
                 }
             });
-            results.push_back(std::move(r));
-        }
-        if (!json_file.empty()) {
-            toml::table out{
-                {"case", case_file}, {"executor", executor}, {"results", std::move(results)}};
-            write_file_atomic(json_file, to_json(out));
-            std::printf("\nwrote %s\n", json_file.c_str());
+            std::ostringstream o;
+            o << r << "\n";
+            write_file_atomic(result_toml, o.str());
         }
     } catch (const std::exception& e) {
         std::fprintf(stderr, "sabo_bench: error: %s\n", e.what());
