@@ -66,18 +66,44 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         chunk_lo_[ch] = lo;
         chunk_hi_[ch] = lo == none ? lo : hi + 1; // [lo, hi) of its buckets; empty if lo = none
     });
-    chunk_base_.assign(nchunks + 1, 0);
-    for (std::size_t ch = 0; ch < nchunks; ++ch)
+    // Particles in no particular order (set-up, or a run long after its last re-sort) give each
+    // chunk a wide span: then neighbouring chunks are merged (a merged span is the union) until
+    // all spans together are at most four grids' worth of counters.
+    std::size_t chunk_size = chunk, nch = nchunks;
+    auto total_span = [&] {
+        std::size_t t = 0;
+        for (std::size_t ch = 0; ch < nch; ++ch)
+            t += chunk_hi_[ch] - chunk_lo_[ch];
+        return t;
+    };
+    while (nch > 1 && total_span() > 4 * nb) {
+        const std::size_t merged = (nch + 1) / 2;
+        for (std::size_t ch = 0; ch < merged; ++ch) {
+            std::uint32_t lo = chunk_lo_[2 * ch], hi = chunk_hi_[2 * ch];
+            if (2 * ch + 1 < nch && chunk_lo_[2 * ch + 1] != none) {
+                hi = lo == none ? chunk_hi_[2 * ch + 1] : std::max(hi, chunk_hi_[2 * ch + 1]);
+                lo = std::min(lo, chunk_lo_[2 * ch + 1]);
+            }
+            chunk_lo_[ch] = lo;
+            chunk_hi_[ch] = hi;
+        }
+        nch = merged;
+        chunk_size *= 2;
+    }
+    chunk_lo_.resize(nch);
+    chunk_hi_.resize(nch);
+    chunk_base_.assign(nch + 1, 0);
+    for (std::size_t ch = 0; ch < nch; ++ch)
         chunk_base_[ch + 1] = chunk_base_[ch] + (chunk_hi_[ch] - chunk_lo_[ch]);
     // Room for the spans to widen as the flow mixes (up to twice a grid's worth) without
     // reallocating inside a step.
-    if (chunk_counts_.capacity() < chunk_base_[nchunks])
-        chunk_counts_.reserve(std::max<std::size_t>(chunk_base_[nchunks], 2 * nb));
-    chunk_counts_.assign(chunk_base_[nchunks], 0);
-    tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
+    if (chunk_counts_.capacity() < chunk_base_[nch])
+        chunk_counts_.reserve(std::max<std::size_t>(chunk_base_[nch], 2 * nb));
+    chunk_counts_.assign(chunk_base_[nch], 0);
+    tbb::parallel_for(std::size_t(0), nch, [&](std::size_t ch) {
         std::uint32_t* cnt = chunk_counts_.data() + chunk_base_[ch];
         const std::uint32_t lo = chunk_lo_[ch];
-        const std::size_t b = ch * chunk, e = std::min(n, b + chunk);
+        const std::size_t b = ch * chunk_size, e = std::min(n, b + chunk_size);
         for (std::size_t i = b; i < e; ++i)
             if (const std::uint32_t k = key_of(i); k != none)
                 ++cnt[k - lo];
@@ -91,7 +117,7 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
                           // The chunks whose span meets this block of buckets, in order.
                           std::uint32_t touch[64];
                           std::size_t nt = 0;
-                          for (std::size_t ch = 0; ch < nchunks; ++ch)
+                          for (std::size_t ch = 0; ch < nch; ++ch)
                               if (chunk_lo_[ch] < r.end() && chunk_hi_[ch] > r.begin())
                                   touch[nt++] = static_cast<std::uint32_t>(ch);
                           for (std::size_t c = r.begin(); c < r.end(); ++c) {
@@ -130,10 +156,10 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         std::fill(o.begin() + binned, o.end(), 0.0f);
     const auto& dims = grid.dims();
     const Vec3d lo = grid.domain().lo, size = grid.cell_size();
-    tbb::parallel_for(std::size_t(0), nchunks, [&](std::size_t ch) {
+    tbb::parallel_for(std::size_t(0), nch, [&](std::size_t ch) {
         std::uint32_t* off = chunk_counts_.data() + chunk_base_[ch];
         const std::uint32_t klo = chunk_lo_[ch];
-        const std::size_t b = ch * chunk, e = std::min(n, b + chunk);
+        const std::size_t b = ch * chunk_size, e = std::min(n, b + chunk_size);
         for (std::size_t i = b; i < e; ++i) {
             const std::uint32_t k = key_of(i);
             if (k == none)

@@ -266,6 +266,37 @@ void gather_batched(const CellList& cl, const Kernel& k) {
     for_active_particles<Scratch>(cl, k, body);
 }
 
+namespace pair_loop_detail {
+/// A per-pair kernel (the interface of gather) seen through gather_batched.
+template <class Kernel> struct PairsOfBatch {
+    const Kernel& k;
+    float r2;
+    using Acc = typename Kernel::Acc;
+    bool active(Index i) const { return k.active(i); }
+    bool fluid_only(Index i) const { return k.fluid_only(i); }
+    float radius2() const { return r2; }
+    void begin(Index i, Acc& a) const { k.begin(i, a); }
+    void batch(Index i, Acc& a, const NeighborBatch::Part& p, int) const {
+        for (int n = 0; n < p.n; ++n)
+            if (p.j[n] != i) // padding (a neighbour is never i itself)
+                k.pair(i, p.j[n], Vec3d(p.dx[n], p.dy[n], p.dz[n]), double(p.r2[n]), a);
+    }
+    void end(Index i, const Acc& a) const { k.end(i, a); }
+};
+} // namespace pair_loop_detail
+
+/// A per-pair kernel of gather's kCellOffsets kind on gather_batched's SIMD candidate test: the
+/// same pairs with the same float separations, fluid neighbours first, then the other kinds.
+template <class Kernel> void gather_pairs(const CellList& cl, const Kernel& k) {
+    static_assert(
+        requires { requires Kernel::kCellOffsets; },
+        "gather_pairs hands over float separations: a kCellOffsets kernel");
+    float r2 = static_cast<float>(cl.grid().radius() * cl.grid().radius());
+    if constexpr (requires { k.radius2(); })
+        r2 = std::min(r2, static_cast<float>(k.radius2()));
+    gather_batched(cl, pair_loop_detail::PairsOfBatch<Kernel>{k, r2});
+}
+
 template <class Kernel>
 void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
     using namespace pair_loop_detail;

@@ -725,7 +725,7 @@ private:
                       viscous_ ? c.read<float>(viscosity_) : std::span<const float>{},
                       c.write<Vec3f>(fluid_force_),
                       static_cast<float>(kernel_.support() * kernel_.support())};
-        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+        gather_pairs(sim_->cells(), k);
     }
 
     // --- blocks.contacts ----------------------------------------------------------------------

@@ -318,7 +318,7 @@ private:
             c.write<float>(shear_rate_),
             form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
             static_cast<float>(kernel_.support() * kernel_.support())};
-        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+        gather_pairs(sim_->cells(), k);
 
         // Viscous limit and cap statistics, in a reduction whose result does not depend on
         // the partition (max with index tie-break, integer counts).
@@ -426,7 +426,7 @@ private:
     };
 
     void forces(NodeContext& c) {
-        auto run = [&](auto kernel) { gather(sim_->cells(), c.read<Vec3d>(pos_), kernel); };
+        auto run = [&](auto kernel) { gather_pairs(sim_->cells(), kernel); };
         const float support2 = static_cast<float>(kernel_.support() * kernel_.support());
         const float eta2 = static_cast<float>(0.01 * h_ * h_);
         const auto kind = c.read<std::uint8_t>(kind_);

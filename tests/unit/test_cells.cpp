@@ -6,6 +6,8 @@
 #include <doctest/doctest.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
+#include <numeric>
 #include <random>
 #include <set>
 #include <utility>
@@ -173,4 +175,39 @@ TEST_CASE("cell list order does not depend on the thread count") {
     });
     CHECK(order1 == order2);
     CHECK(order1.size() == x.size() - 1); // the excluded particle is not binned
+}
+
+TEST_CASE("cell list of many particles in random order equals a stable sort by bucket") {
+    // 40,000 particles in no spatial order: several chunks, each spanning most of the grid, so
+    // the chunk merging that bounds the histograms' memory runs; the CSR order must still be the
+    // unique stable sort by (cell, fluid first), and the offsets the positions in their cells.
+    Domain d;
+    d.lo = Vec3d(-1.0, 0.0, 0.0);
+    d.hi = Vec3d(1.0, 0.5, 0.8);
+    d.periodic = {true, false, false};
+    CellGrid g(d, 0.05);
+    std::mt19937_64 rng(9);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::vector<Vec3d> x;
+    std::vector<std::uint8_t> kind;
+    for (int i = 0; i < 40000; ++i) {
+        x.push_back(d.lo + Vec3d(u(rng) * 2.0, u(rng) * 0.5, u(rng) * 0.8));
+        kind.push_back(i % 5 == 0 ? static_cast<std::uint8_t>(Kind::boundary) : 0);
+    }
+    CellList cl;
+    cl.build(g, x, kind);
+    std::vector<Index> ref(x.size());
+    std::iota(ref.begin(), ref.end(), Index(0));
+    auto bucket = [&](Index i) { return 2 * g.cell_of(x[i]) + (kind[i] != 0); };
+    std::stable_sort(ref.begin(), ref.end(),
+                     [&](Index a, Index b) { return bucket(a) < bucket(b); });
+    REQUIRE(cl.binned() == x.size());
+    CHECK(std::equal(ref.begin(), ref.end(), cl.order().begin()));
+    for (std::size_t s = 0; s < cl.binned(); s += 97) {
+        const Index i = cl.order()[s];
+        const auto c = g.coords(x[i]);
+        for (int a = 0; a < 3; ++a)
+            CHECK(cl.offsets(a)[s] ==
+                  static_cast<float>(x[i][a] - (d.lo[a] + double(c[a]) * g.cell_size()[a])));
+    }
 }

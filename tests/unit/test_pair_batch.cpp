@@ -1,8 +1,8 @@
 // gather_batched (the SIMD driver of the SPH pair loops): the same neighbours as brute force,
 // with and without periodic axes; the SIMD and scalar candidate tests agree bit for bit; the
 // float separations are exactly antisymmetric and equal to what gather hands a kCellOffsets
-// kernel; long lists are handed over in padded pieces; the SPH terms on batches match a double
-// evaluation of the same sums.
+// kernel (and gather_pairs, the same kernel on the batched driver); long lists are handed over in
+// padded pieces; the SPH terms on batches match a double evaluation of the same sums.
 #include "neighbor/cell_list.hpp"
 #include "neighbor/pair_loop.hpp"
 #include "sph/sph.hpp"
@@ -85,15 +85,17 @@ void check_domain(const Domain& d, double radius) {
     cl.build(g, x, kind);
     const float r2 = static_cast<float>(radius * radius);
 
-    Seen simd(x.size()), scalar(x.size()), offs(x.size());
+    Seen simd(x.size()), scalar(x.size()), offs(x.size()), per_pair(x.size());
     gather_batched(cl, BatchCollect{&simd, &kind, r2});
     gather_batched<BatchCollect, false>(cl, BatchCollect{&scalar, &kind, r2});
     gather(cl, std::span<const Vec3d>(x), OffsetCollect{&offs, &kind});
+    gather_pairs(cl, OffsetCollect{&per_pair, &kind}); // a per-pair kernel, batched driver
     std::size_t pairs = 0;
     for (Index i = 0; i < x.size(); ++i) {
         // Bit for bit: SIMD and scalar candidate tests, and the per-pair driver's offsets mode.
         REQUIRE(simd[i] == scalar[i]);
         REQUIRE(simd[i] == offs[i]);
+        REQUIRE(per_pair[i] == offs[i]);
         // Brute force in double: every neighbour clearly inside is found, nothing clearly
         // outside is (the float separation is within about 1e-7 of a cell size: a pair within
         // 1e-5 of the radius may go either way).
