@@ -322,7 +322,9 @@ for phase in g.split("corrector:"):
             "path with sph.forces")
 d = out_dir("bonds_trace")
 trace = os.path.join(d, "trace.json")
-run(["run", case("bonded_column"), "--out", d, "--quiet", "--steps", "20", "--threads", "2",
+# 100 steps: another process on the cores can keep the second thread off them for a whole short
+# run (0 of 40 half-steps overlapped while a compile ran beside a 20-step run).
+run(["run", case("bonded_column"), "--out", d, "--quiet", "--steps", "100", "--threads", "2",
      "--trace", trace])
 ev = json.load(open(trace))["traceEvents"]
 b = [e for e in ev if e["name"] == "bonds.forces"]
@@ -330,7 +332,8 @@ fluid = [e for e in ev if e["name"] in ("cells.bin", "sph.eos", "sph.forces", "b
 overlaps = sum(1 for x in b if any(x["tid"] != y["tid"] and x["ts"] < y["ts"] + y["dur"] and
                                    y["ts"] < x["ts"] + x["dur"] for y in fluid))
 # bonds.forces is ready when a half-step starts and takes ~20 us here, so it runs on the second
-# thread while the first bins the cells (measured: 58 of 60 half-steps); one overlap shows it.
+# thread while the first bins the cells (measured: 38-39 of 40 half-steps on an idle machine);
+# one overlap shows it.
 c.check(overlaps >= 1, f"trace: bonds.forces runs beside fluid nodes on the other thread in "
         f"{overlaps} of {len(b)} half-steps")
 c.done()

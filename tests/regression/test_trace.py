@@ -8,7 +8,9 @@ from common import Checks, case, out_dir, run, run_json
 c = Checks()
 d = out_dir("trace")
 trace = os.path.join(d, "trace.json")
-run(["run", case("dambreak"), "--out", d, "--quiet", "--steps", "20", "--threads", "2", "--trace", trace])
+# 100 steps: another process on the cores can keep the second thread off them for a whole short
+# run (0 of 20 corrector half-steps overlapped while a compile ran beside a 20-step run).
+run(["run", case("dambreak"), "--out", d, "--quiet", "--steps", "100", "--threads", "2", "--trace", trace])
 ev = json.load(open(trace))["traceEvents"]
 r = run_json(d)
 calls = {name: p["calls"] for name, p in r["profile"].items()}
