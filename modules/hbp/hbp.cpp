@@ -132,7 +132,6 @@ public:
         rho_ = sph_fields::rho(d);
         pressure_ = sph_fields::pressure(d);
         accel_ = sph_fields::accel(d);
-        pos_ = d.store().position_field();
         kind_ = d.store().kind_field();
         id_ = d.store().id_field();
 
@@ -457,7 +456,7 @@ private:
     DtLimit* limit_ = nullptr;
     std::vector<Sym6> stress_;
     FieldId viscosity_ = 0, shear_rate_ = 0, velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0,
-            pos_ = 0, kind_ = 0, id_ = 0;
+            kind_ = 0, id_ = 0;
     std::int64_t fluid_evals_ = 0, capped_evals_ = 0, capped_steps_ = 0;
     double max_eta_ = 0;
 };

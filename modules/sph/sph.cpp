@@ -119,7 +119,6 @@ public:
         accel_ = sph_fields::accel(d);
         drho_ = sph_fields::drho(d);
         cv_ = sph_fields::cv(d);
-        pos_ = d.store().position_field();
         kind_ = d.store().kind_field();
 
         // The EOS runs on rho^{n+1/2} before the corrector's forces, and on rho^{n+1} at the end
@@ -313,8 +312,7 @@ private:
     double rho_min_ = 0.7, rho_max_ = 1.3;
     std::vector<Fill> fills_;
     Simulation* sim_ = nullptr;
-    FieldId velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0, drho_ = 0, cv_ = 0, pos_ = 0,
-            kind_ = 0;
+    FieldId velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0, drho_ = 0, cv_ = 0, kind_ = 0;
     std::size_t initial_fluid_ = 0;
     double max_speed_ = 0;
 };

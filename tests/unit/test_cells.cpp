@@ -2,6 +2,7 @@
 // including particles on cell faces and on domain edges, and its order is thread-independent.
 #include "neighbor/cell_list.hpp"
 #include "neighbor/pair_loop.hpp"
+#include "neighbor_points.hpp"
 
 #include <doctest/doctest.h>
 #include <tbb/task_arena.h>
@@ -16,48 +17,16 @@ using namespace sabo;
 
 namespace {
 
-std::vector<Vec3d> make_points(const Domain& d, const CellGrid& g, unsigned seed) {
-    std::mt19937_64 rng(seed);
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    std::vector<Vec3d> x;
-    const Vec3d L = d.length();
-    for (int i = 0; i < 3000; ++i)
-        x.push_back(d.lo + Vec3d(u(rng) * L[0], u(rng) * L[1], u(rng) * L[2]));
-    // On cell faces and on the domain's low edges (the high edge is outside: [lo, hi)).
-    for (int i = 0; i < 300; ++i) {
-        Vec3d p = d.lo + Vec3d(u(rng) * L[0], u(rng) * L[1], u(rng) * L[2]);
-        const int a = i % 3;
-        p[a] = d.lo[a] + g.cell_size()[a] * std::floor(u(rng) * g.dims()[a]);
-        x.push_back(p);
-    }
-    for (int i = 0; i < 50; ++i)
-        x.push_back(d.lo + Vec3d(0, u(rng) * L[1], u(rng) * L[2]));
-    return x;
-}
+using test::make_points;
 
-/// Every periodic image of j within the radius of i, as (j, r2) pairs: a domain thinner than
-/// twice the radius has several images of one particle in range, and SPH sums over all of them.
+/// Every periodic image of j within the radius of i, as (j, r2) pairs.
 std::multiset<std::pair<Index, double>> brute_force(const Domain& d, const std::vector<Vec3d>& x,
                                                     Index i, double radius) {
     std::multiset<std::pair<Index, double>> out;
-    const Vec3d L = d.length();
-    for (Index j = 0; j < x.size(); ++j)
-        for (int sx = -1; sx <= 1; ++sx)
-            for (int sy = -1; sy <= 1; ++sy)
-                for (int sz = -1; sz <= 1; ++sz) {
-                    const int s[3] = {sx, sy, sz};
-                    bool ok = true;
-                    Vec3d shift;
-                    for (int a = 0; a < 3; ++a) {
-                        ok &= d.periodic[a] || s[a] == 0;
-                        shift[a] = s[a] * L[a];
-                    }
-                    if (!ok)
-                        continue;
-                    const double r2 = (x[i] - (x[j] + shift)).squaredNorm();
-                    if (r2 < radius * radius && !(j == i && r2 == 0))
-                        out.insert({j, r2});
-                }
+    test::for_each_image(d, x, i, [&](Index j, double r2) {
+        if (r2 < radius * radius && !(j == i && r2 == 0))
+            out.insert({j, r2});
+    });
     return out;
 }
 

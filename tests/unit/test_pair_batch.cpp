@@ -5,6 +5,7 @@
 // padded pieces; the SPH terms on batches match a double evaluation of the same sums.
 #include "neighbor/cell_list.hpp"
 #include "neighbor/pair_loop.hpp"
+#include "neighbor_points.hpp"
 #include "sph/sph.hpp"
 #include "sph_params.hpp"
 
@@ -67,17 +68,7 @@ struct OffsetCollect {
 
 void check_domain(const Domain& d, double radius) {
     CellGrid g(d, radius);
-    std::mt19937_64 rng(7);
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    std::vector<Vec3d> x;
-    const Vec3d L = d.length();
-    for (int i = 0; i < 2500; ++i)
-        x.push_back(d.lo + Vec3d(u(rng) * L[0], u(rng) * L[1], u(rng) * L[2]));
-    for (int i = 0; i < 300; ++i) { // on cell faces
-        Vec3d p = d.lo + Vec3d(u(rng) * L[0], u(rng) * L[1], u(rng) * L[2]);
-        p[i % 3] = d.lo[i % 3] + g.cell_size()[i % 3] * std::floor(u(rng) * g.dims()[i % 3]);
-        x.push_back(p);
-    }
+    const auto x = test::make_points(d, g, 7);
     std::vector<std::uint8_t> kind(x.size(), 0);
     for (std::size_t i = 0; i < x.size(); i += 4)
         kind[i] = static_cast<std::uint8_t>(Kind::boundary);
@@ -100,26 +91,15 @@ void check_domain(const Domain& d, double radius) {
         // outside is (the float separation is within about 1e-7 of a cell size: a pair within
         // 1e-5 of the radius may go either way).
         std::multiset<Index> inner, outer, got;
-        for (Index j = 0; j < x.size(); ++j) {
+        test::for_each_image(d, x, i, [&](Index j, double r2) {
             if (j == i || (kind[i] != 0 && kind[j] != 0))
-                continue;
-            for (int s = 0; s < 27; ++s) {
-                const int sh[3] = {s % 3 - 1, (s / 3) % 3 - 1, s / 9 - 1};
-                Vec3d shift;
-                bool ok = true;
-                for (int a = 0; a < 3; ++a) {
-                    ok &= d.periodic[a] || sh[a] == 0;
-                    shift[a] = sh[a] * L[a];
-                }
-                if (!ok)
-                    continue;
-                const double q = (x[i] - (x[j] + shift)).squaredNorm() / (radius * radius);
-                if (q < 1 - 1e-5)
-                    inner.insert(j);
-                if (q < 1 + 1e-5)
-                    outer.insert(j);
-            }
-        }
+                return;
+            const double q = r2 / (radius * radius);
+            if (q < 1 - 1e-5)
+                inner.insert(j);
+            if (q < 1 + 1e-5)
+                outer.insert(j);
+        });
         for (const auto& e : simd[i])
             got.insert(std::get<0>(e));
         CHECK(std::includes(got.begin(), got.end(), inner.begin(), inner.end()));
