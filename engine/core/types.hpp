@@ -9,6 +9,9 @@ namespace sabo {
 using Vec3d = Eigen::Vector3d;
 using Vec3f = Eigen::Vector3f;
 using Index = std::uint32_t; ///< particle index inside the store (changes when sorted)
+/// A particle's id: stable across the run (snapshots write it as uint64). 32 bits hold 4.29e9
+/// particles, 800 GB of fields at about 190 B each; the store refuses to number more.
+using ParticleId = std::uint32_t;
 
 /// Particle kinds. The engine stores them; physics modules decide what each kind means.
 enum class Kind : std::uint8_t { fluid = 0, boundary = 1, block = 2, excluded = 255 };

@@ -52,7 +52,13 @@ struct FieldSpec {
     KindMask kinds = kAllKinds; ///< kinds for which the values mean something
     bool state = false;  ///< carried between steps and set at start-up (may be read with no writer)
     bool output = false; ///< written to snapshots
-    bool sortable = true;    ///< permuted when particles are re-sorted (scratch fields need not be)
+    bool sortable = true; ///< permuted when particles are re-sorted (scratch fields need not be)
+    /// Declared by a module that can fill the field for whoever reads it, and that needs it
+    /// itself for nothing: the field is stored only if another module declares it without
+    /// this flag (a consumer). Otherwise it holds no values and its owner skips filling it
+    /// (check Field::stored()). E.g. the wall normals the boundary module sets at creation,
+    /// which only rigid-block contacts read: 12 B per particle a case without blocks saves.
+    bool on_demand = false;
     std::string output_name; ///< dataset name in snapshots (defaults to the field name)
 };
 
@@ -68,6 +74,14 @@ public:
     void set_spec(const FieldSpec& s) { spec_ = s; }
     const std::string& owner() const { return owner_; }
     std::size_t size() const { return size_; }
+    /// False for an on-demand field that no module consumes (ParticleStore::drop_unconsumed):
+    /// it then never holds values, and typed access throws.
+    bool stored() const { return stored_; }
+    void set_unstored() {
+        data_.reset();
+        size_ = capacity_ = 0;
+        stored_ = false;
+    }
     std::size_t element_size() const { return field_type_size(spec_.type); }
     std::byte* raw() { return data_.get(); }
     const std::byte* raw() const { return data_.get(); }
@@ -83,6 +97,8 @@ public:
 
     /// Resizes keeping the first min(old, new) values; new values are zero bytes.
     void resize(std::size_t n) {
+        if (!stored_)
+            return;
         if (n > capacity_) {
             std::size_t cap = std::max(n, capacity_ + capacity_ / 2);
             Buffer next = allocate(cap * element_size());
@@ -122,6 +138,9 @@ private:
             ::operator new[](std::max<std::size_t>(bytes, 64), std::align_val_t{64})));
     }
     template <class T> void check() const {
+        if (!stored_)
+            throw Error("field '" + name_ + "' is not stored: it is declared on demand by '" +
+                        owner_ + "' and no module reads it");
         if (FieldTypeOf<std::remove_const_t<T>>::value != spec_.type)
             throw Error("field '" + name_ + "' is " + field_type_name(spec_.type) +
                         ", accessed as another type");
@@ -133,6 +152,7 @@ private:
     Buffer data_;
     std::size_t size_ = 0;
     std::size_t capacity_ = 0;
+    bool stored_ = true;
 };
 
 } // namespace sabo

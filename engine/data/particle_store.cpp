@@ -3,10 +3,13 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <limits>
+
 namespace sabo {
 
 ParticleStore::ParticleStore() {
-    id_ = declare("id", {.type = FieldType::u64, .state = true, .output = true}, "engine");
+    id_ = declare("id", {.type = FieldType::u32, .state = true, .output = true}, "engine");
     kind_ = declare("kind", {.type = FieldType::u8, .state = true, .output = true}, "engine");
     pos_ = declare("position", {.type = FieldType::vec3d, .state = true, .output = true}, "engine");
 }
@@ -24,6 +27,7 @@ FieldId ParticleStore::declare(const std::string& name, const FieldSpec& spec,
             throw Error("field '" + name + "' declared sortable by one of '" + owner + "', '" +
                         f.owner() + "' and not by the other");
         merged.state |= spec.state;
+        merged.on_demand &= spec.on_demand; // a consumer's declaration makes it stored
         merged.output |= spec.output;
         if (merged.output_name.empty())
             merged.output_name = spec.output_name;
@@ -48,11 +52,13 @@ FieldId ParticleStore::id(const std::string& name) const {
 }
 
 Index ParticleStore::add(Kind kind, const Vec3d& position) {
+    if (next_id_ > std::numeric_limits<ParticleId>::max())
+        throw Error("too many particles: ids are 32-bit (at most 4,294,967,296 particles)");
     const std::size_t i = n_++;
     ++generation_;
     for (auto& f : fields_)
         f.resize(n_);
-    get<std::uint64_t>(id_)[i] = next_id_++;
+    get<ParticleId>(id_)[i] = static_cast<ParticleId>(next_id_++);
     get<std::uint8_t>(kind_)[i] = static_cast<std::uint8_t>(kind);
     get<Vec3d>(pos_)[i] = position;
     return static_cast<Index>(i);
@@ -67,17 +73,17 @@ std::size_t ParticleStore::count(Kind k) const {
 
 void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
     for (auto& f : fields_) {
+        if (!f.stored())
+            continue;
         if (!f.spec().sortable) {
             f.resize(keep);
             continue;
         }
-        // Component by component (a vector field is three scalars of 4 or 8 bytes): reading
-        // component c of the old rows and writing component c of the new ones touch no other
-        // component, so one scratch of a scalar per particle (8 B, kept across calls) serves
-        // every field, in place.
+        // Four bytes at a time (a double is two such words, a vector of doubles six): reading
+        // word c of the old rows and writing word c of the new ones touch no other word, so
+        // one scratch of 4 B per particle (kept across calls) serves every field, in place.
         const std::size_t es = f.element_size();
-        const bool vec = f.spec().type == FieldType::vec3d || f.spec().type == FieldType::vec3f;
-        const std::size_t cs = vec ? es / 3 : es, nc = vec ? 3 : 1;
+        const std::size_t cs = std::min<std::size_t>(es, 4), nc = es / cs;
         if (scratch_.size() < keep * cs)
             scratch_.resize(keep * cs);
         std::byte* base = f.raw();
@@ -101,6 +107,14 @@ void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
     }
     n_ = keep;
     ++generation_;
+}
+
+void ParticleStore::drop_unconsumed() {
+    if (n_ != 0)
+        throw Error("drop_unconsumed: particles exist already");
+    for (auto& f : fields_)
+        if (f.spec().on_demand)
+            f.set_unstored();
 }
 
 void ParticleStore::shrink_to_fit() {

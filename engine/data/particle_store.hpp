@@ -43,6 +43,9 @@ public:
     std::span<Vec3d> positions() { return get<Vec3d>(pos_); }
     std::span<const Vec3d> positions() const { return get<Vec3d>(pos_); }
 
+    /// After every module has declared its fields, before any particle exists: on-demand
+    /// fields that no module declared without the flag stop being stored (FieldSpec::on_demand).
+    void drop_unconsumed();
     /// Drops every field's spare capacity and the sort's scratch (after set-up).
     void shrink_to_fit();
     /// Bytes held by all fields (for memory estimates).

@@ -84,6 +84,7 @@ public:
 
 /// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout, or the
 /// shared objects modules publish (BlockSystem, WallGeometry). 4: WrenchSource sub-cycle hooks.
-constexpr int kPluginAbi = 4;
+/// 5: FieldSpec::on_demand, Field::stored(), 32-bit particle ids (ParticleId).
+constexpr int kPluginAbi = 5;
 
 } // namespace sabo

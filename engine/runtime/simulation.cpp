@@ -15,6 +15,9 @@
 #include <cstdio>
 #include <functional>
 #include <numeric>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 namespace sabo {
 
@@ -29,6 +32,16 @@ std::string hms(double s) {
     char b[32];
     std::snprintf(b, sizeof b, "%02ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
     return b;
+}
+
+/// Gives the heap's free pages back to the system. Set-up frees much (particle fields grown by
+/// doubling, then shrunk; module scratch); glibc keeps freed pages below the top of the heap
+/// resident, 1.5 MB on the benchmark dam break, which would count against the run's memory
+/// for its whole length.
+void release_free_heap() {
+#if defined(__GLIBC__)
+    malloc_trim(0);
+#endif
 }
 } // namespace
 
@@ -147,6 +160,7 @@ void Simulation::setup() {
         decl_.set_module(m->name());
         m->declare(decl_);
     }
+    store_.drop_unconsumed();
     for (auto& m : modules_)
         m->create_particles(*this);
     for (auto& m : modules_)
@@ -166,6 +180,7 @@ void Simulation::setup() {
         throw Error(config_.file() + ": no enabled module gives an initial time step");
     dt_ = dt_initial_;
     store_.shrink_to_fit(); // the particle count is known now: fields hold exactly it
+    release_free_heap();
     global("dt_initial") = dt_initial_;
     global("dt_next") = dt_initial_;
     build_graphs();
@@ -314,7 +329,12 @@ Snapshot Simulation::make_snapshot() {
         }
         }
     };
-    copy_field(store_.field(store_.id_field()), "id");
+    {
+        // Stored in 32 bits, written as uint64 (DESIGN.md's snapshot schema).
+        const auto ids = store_.get<ParticleId>(store_.id_field());
+        auto* d = reinterpret_cast<std::uint64_t*>(add("id", FieldType::u64, 1));
+        parallel_rows([&](std::size_t k) { d[k] = ids[rows[k]]; });
+    }
     copy_field(store_.field(store_.kind_field()), "kind");
     if (store_.has("block_id")) {
         copy_field(store_.field(store_.id("block_id")), "block_id");

@@ -67,7 +67,7 @@ struct Load {
 
 /// A candidate contact of one block particle (slot), found by the neighbour pass.
 struct Candidate {
-    std::uint64_t partner_id;
+    ParticleId partner_id;
     int body; ///< partner's block, -1 for a wall
     ContactGeometry g;
     Vec3d v; ///< v_k - v_l
@@ -83,7 +83,7 @@ struct Candidate {
 
 /// Tangential spring of one contact pair, kept between steps.
 struct Spring {
-    std::uint64_t partner_id;
+    ParticleId partner_id;
     Vec3d xi;
 };
 
@@ -732,7 +732,7 @@ private:
     struct ContactKernel {
         BlocksModule& m;
         std::span<const std::uint8_t> kind;
-        std::span<const std::uint64_t> id;
+        std::span<const ParticleId> id;
         std::span<const std::int32_t> bid, slot;
         std::span<const Vec3d> arm;
         std::span<const Vec3f> normal;
@@ -807,10 +807,10 @@ private:
             frames[b] = sys_->bodies[b].turn().toRotationMatrix();
         const auto slot = c.read<std::int32_t>(slot_);
         const auto bid = c.read<std::int32_t>(block_id_);
-        const auto own_id = std::as_const(st).get<std::uint64_t>(id_);
+        const auto own_id = std::as_const(st).get<ParticleId>(id_);
         ContactKernel k{*this, c.read<std::uint8_t>(kind_),
                         // id is never written during a step (engine-owned, set at creation).
-                        std::as_const(st).get<std::uint64_t>(id_), bid, slot, c.read<Vec3d>(arm_),
+                        std::as_const(st).get<ParticleId>(id_), bid, slot, c.read<Vec3d>(arm_),
                         c.read<Vec3f>(normal_), c.read<Vec3d>(pos_), frames,
                         3.0 * dp_ * dp_ * (1 + 1e-9)};
         gather(sim_->cells(), c.read<Vec3d>(pos_), k);
@@ -826,7 +826,7 @@ private:
     /// the tangential springs start from springs_ and advance h_force for the force; with
     /// `keep` the springs advanced h_keep are stored back. Returns the contact time limit.
     DtLimit evaluate_contacts(double h_force, double h_keep, bool keep_springs,
-                              std::span<const std::uint64_t> own_id,
+                              std::span<const ParticleId> own_id,
                               std::span<const std::int32_t> bid) {
 
         // Touching weight per pair of bodies (and body-wall): each contact gets the pair's
@@ -1082,7 +1082,7 @@ private:
         const auto pos = c.read<Vec3d>(pos_);
         const auto normal = c.read<Vec3f>(normal_);
         const auto bid = c.read<std::int32_t>(block_id_);
-        const auto own_id = std::as_const(c.store()).get<std::uint64_t>(id_);
+        const auto own_id = std::as_const(c.store()).get<ParticleId>(id_);
         saved_springs_ = springs_;
         saved_nsprings_ = nsprings_;
         for (auto& w : sys_->wrench_sources)

@@ -48,7 +48,7 @@ struct Bond {
     Vec3d n0 = Vec3d::UnitZ();   ///< rest direction l -> k in a's body frame (world: foundation)
     double d0 = 0;               ///< rest length
     double mstar = 0;            ///< reduced mass of the two bodies / bonds between them
-    std::uint64_t id_k = 0, id_l = 0;
+    ParticleId id_k = 0, id_l = 0;
 };
 
 /// Committed state of a bond.
@@ -304,7 +304,7 @@ private:
         const auto& st = sim.store();
         const auto kind = st.kinds();
         const auto pos = st.positions();
-        const auto ids = st.get<std::uint64_t>(st.id_field());
+        const auto ids = st.get<ParticleId>(st.id_field());
         const auto bid = st.get<std::int32_t>(st.id("block_id"));
         const auto slot = st.get<std::int32_t>(st.id("block_slot"));
         CellList cl;
@@ -571,10 +571,12 @@ private:
         arrays.push_back(array("block_b", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
             return std::int32_t(bonds_[i].b);
         }));
-        arrays.push_back(array("particle_a", FieldType::u64, 1,
-                               [&](std::size_t i, std::size_t) { return bonds_[i].id_k; }));
-        arrays.push_back(array("particle_b", FieldType::u64, 1,
-                               [&](std::size_t i, std::size_t) { return bonds_[i].id_l; }));
+        arrays.push_back(array("particle_a", FieldType::u64, 1, [&](std::size_t i, std::size_t) {
+            return std::uint64_t(bonds_[i].id_k);
+        }));
+        arrays.push_back(array("particle_b", FieldType::u64, 1, [&](std::size_t i, std::size_t) {
+            return std::uint64_t(bonds_[i].id_l);
+        }));
         arrays.push_back(array("mode", FieldType::u8, 1, [&](std::size_t i, std::size_t) {
             return std::uint8_t(state_[i].broken);
         }));

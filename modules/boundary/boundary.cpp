@@ -103,10 +103,12 @@ public:
         kind_ = d.store().kind_field();
         // The wall's surface normal at each boundary particle (towards the fluid side), for
         // contacts against the wall's surface (blocks). Set at creation from the shape: a unit
-        // normal on a face, the sum of the faces' unit normals on an edge or corner.
-        normal_ =
-            d.field("wall_normal",
-                    {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
+        // normal on a face, the sum of the faces' unit normals on an edge or corner. Stored
+        // only where a module reads it (on demand): a case without blocks does not pay for it.
+        normal_ = d.field("wall_normal", {.type = FieldType::vec3f,
+                                          .kinds = kind_bit(Kind::boundary),
+                                          .state = true,
+                                          .on_demand = true});
         // DBC density clamp of every solid particle that carries a continuity density: walls
         // and the particles of rigid blocks (PHYSICS.md §2, §4).
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
@@ -199,6 +201,16 @@ public:
                     columns += any;
                 }
             const std::size_t made = sim.store().size() - before;
+            if (made == 0)
+                throw Error(sim.config().file() + ": '" + t.where +
+                            "' makes no particle: the grid does not overlap the domain (check "
+                            "the grid's corner, cellsize, `shift` and [domain])");
+            log::info("boundary: terrain '{}': {} particles in {} columns ({} layers), elevation "
+                      "{:.4g} to {:.4g} m; {} lattice columns outside the grid or at NODATA",
+                      t.where, made, columns, t.layers, t.grid.min_value() + t.shift[2],
+                      t.grid.max_value() + t.shift[2], missing);
+            if (!sim.store().field(normal_).stored())
+                continue;
             // The surface a block meets is the staircase of the particles' lattice cells: each
             // particle's normal is the sum of the unit normals of its cell faces open to the
             // air (a lattice neighbour that is neither terrain nor under the surface), as on a
@@ -222,14 +234,6 @@ public:
                     }
                 normal[p] = (nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ()).cast<float>();
             }
-            if (made == 0)
-                throw Error(sim.config().file() + ": '" + t.where +
-                            "' makes no particle: the grid does not overlap the domain (check "
-                            "the grid's corner, cellsize, `shift` and [domain])");
-            log::info("boundary: terrain '{}': {} particles in {} columns ({} layers), elevation "
-                      "{:.4g} to {:.4g} m; {} lattice columns outside the grid or at NODATA",
-                      t.where, made, columns, t.layers, t.grid.min_value() + t.shift[2],
-                      t.grid.max_value() + t.shift[2], missing);
         }
     }
 
@@ -356,7 +360,8 @@ private:
     /// law reads it that way, modules/blocks/contact.hpp).
     void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm) {
         const Index p = sim.store().add(Kind::boundary, x);
-        sim.store().get<Vec3f>(normal_)[p] = nrm.cast<float>();
+        if (sim.store().field(normal_).stored())
+            sim.store().get<Vec3f>(normal_)[p] = nrm.cast<float>();
     }
 
     /// Lattice points inside the box; with layers > 0 only those within `layers` of its surface.

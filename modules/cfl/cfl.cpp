@@ -110,7 +110,7 @@ private:
         const auto& st = c.store();
         std::size_t term = static_cast<std::size_t>(lim.term);
         double raw = lim.dt;
-        std::uint64_t id = lim.index < st.size() ? st.get<std::uint64_t>(st.id_field())[lim.index]
+        std::uint64_t id = lim.index < st.size() ? st.get<ParticleId>(st.id_field())[lim.index]
                                                  : std::numeric_limits<std::uint64_t>::max();
         for (std::size_t t = 2; t < terms_.size(); ++t)
             if (terms_[t].second->dt < raw) {

@@ -345,7 +345,7 @@ private:
             },
             Stats::join);
         limit_->dt = s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
-        limit_->id = s.index < n ? c.store().get<std::uint64_t>(id_)[s.index]
+        limit_->id = s.index < n ? c.store().get<ParticleId>(id_)[s.index]
                                  : std::numeric_limits<std::uint64_t>::max();
         fluid_evals_ += s.fluid;
         capped_evals_ += s.capped;
