@@ -21,6 +21,18 @@ option(SABO_BUILD_BENCH "Build the benchmark" ON)
 set(SABO_ARCH "x86-64-v3" CACHE STRING "Target instruction set: x86-64-v3, native or portable")
 set_property(CACHE SABO_ARCH PROPERTY STRINGS x86-64-v3 native portable)
 
+# A sanitizer build (CI builds one beside the release build and runs the unit tests and the
+# fuzz test with it): AddressSanitizer + UndefinedBehaviorSanitizer at -O1 with line tables.
+# Without UBSan's vptr check: oneTBB's flow graph recycles its task objects in memory of its own
+# (libtbb is not instrumented), which that check reports as a downcast to an invalid vptr.
+option(SABO_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+if(SABO_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
+                      -fno-sanitize-recover=undefined -fno-omit-frame-pointer -O1 -g1
+                      -Wno-maybe-uninitialized)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unknown-pragmas -Wno-missing-field-initializers)
 if(SABO_WERROR)
   add_compile_options(-Werror)
@@ -44,9 +56,26 @@ if(NOT SABO_ARCH STREQUAL "portable")
   unset(CMAKE_REQUIRED_FLAGS)
   if(SABO_ARCH_RUNS_${SABO_ARCH})
     add_compile_options(-march=${SABO_ARCH})
+    set(SABO_ARCH_BUILT ${SABO_ARCH})
   else()
     message(WARNING "this machine cannot run -march=${SABO_ARCH} code (no AVX2/FMA): building the "
                     "portable fallback (SABO_ARCH=portable)")
+  endif()
+endif()
+
+if(NOT SABO_ARCH_BUILT)
+  set(SABO_ARCH_BUILT portable)
+endif()
+# The source's commit (when built from a git checkout; at configure time), in run.json's build
+# and in checkpoints: a checkpoint is read only by the build that wrote it.
+set(SABO_SOURCE_ID "unknown")
+find_package(Git QUIET)
+if(GIT_FOUND AND EXISTS ${CMAKE_SOURCE_DIR}/.git)
+  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD
+                  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE SABO_SOURCE_ID
+                  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(NOT SABO_SOURCE_ID)
+    set(SABO_SOURCE_ID "unknown")
   endif()
 endif()
 

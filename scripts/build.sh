@@ -4,6 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 werror=OFF
 [ "${CI:-}" = "true" ] && werror=ON
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSABO_WERROR=$werror > build.log 2>&1 || { cat build.log; exit 1; }
+# SABO_SANITIZED_DIR (scripts/test.sh): a sanitizer build whose unit tests and sabo ctest runs too.
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSABO_WERROR=$werror \
+  -DSABO_SANITIZED_DIR="${SABO_SANITIZED_DIR:-}" > build.log 2>&1 || { cat build.log; exit 1; }
 cmake --build build -j"$(nproc)" >> build.log 2>&1 || { tail -50 build.log; exit 1; }
 echo "sabo: built build/sabo"

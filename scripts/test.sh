@@ -3,7 +3,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
-bash scripts/build.sh
+# The sanitizer build (AddressSanitizer + UndefinedBehaviorSanitizer, -O1) of sabo and the unit
+# tests, in build-sanitize/: ctest runs the unit tests in it and the fuzz test with its sabo.
+# Warnings are not errors there: GCC's flow warnings are unreliable on instrumented code (the
+# release build, with -Werror in CI, is the one that holds the code to them).
+cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DSABO_SANITIZE=ON -DSABO_BUILD_BENCH=OFF \
+  > build-sanitize.log 2>&1 || { cat build-sanitize.log; exit 1; }
+cmake --build build-sanitize -j"$(nproc)" --target sabo sabo_unit >> build-sanitize.log 2>&1 ||
+  { tail -50 build-sanitize.log; exit 1; }
+echo "sabo: built build-sanitize/sabo (sanitizers)"
+SABO_SANITIZED_DIR="$PWD/build-sanitize" bash scripts/build.sh
 cd build
 # Left out here, to keep the suite within CI's 20 minutes: tests labelled known_failure (an
 # acceptance criterion not met yet, figures in README.md "Validation status"; 5 minutes) and long

@@ -3,6 +3,7 @@
 #include "app/process.hpp"
 #include "app/sweep.hpp"
 #include "core/log.hpp"
+#include "runtime/signals.hpp"
 #include "runtime/simulation.hpp"
 
 #include <CLI/CLI.hpp>
@@ -14,6 +15,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <optional>
 
 using namespace sabo;
 
@@ -94,7 +96,7 @@ int main(int argc, char** argv) {
 
     RunOptions opt;
     std::string case_file, out_dir, dot_file;
-    double end_time = -1;
+    std::optional<double> end_time;
     long long max_steps = -1;
 
     auto* run = app.add_subcommand("run", "Run a case");
@@ -103,8 +105,14 @@ int main(int argc, char** argv) {
         ->check(CLI::NonNegativeNumber);
     run->add_option("--out", out_dir, "Output folder (default out/<case>)");
     run->add_option("--set", opt.overrides, "Override a case key: key.path=value (repeatable)");
-    run->add_option("--end-time", end_time, "Simulated end time in s (overrides case.end_time)");
-    run->add_option("--steps", max_steps, "Stop after this many steps");
+    run->add_option("--end-time", end_time,
+                    "Simulated end time in s (overrides case.end_time; 0: set-up and the t = 0 "
+                    "outputs only)");
+    run->add_option("--steps", max_steps, "Stop after this many steps (of this run)");
+    run->add_option("--resume", opt.resume,
+                    "Continue from a checkpoint (out/<case>/checkpoint.h5); outputs go on in its "
+                    "folder unless --out is given")
+        ->check(CLI::ExistingFile);
     run->add_option("--trace", opt.trace, "Write a Chrome trace of node runs to this file");
     run->add_option("--executor", opt.executor, "graph (default) or staged")
         ->check(CLI::IsMember({"graph", "staged"}));
@@ -162,8 +170,7 @@ int main(int argc, char** argv) {
             sw.plugins = plugins;
             return sweep(sw);
         }
-        if (end_time > 0)
-            opt.end_time = end_time;
+        opt.end_time = end_time;
         if (max_steps >= 0)
             opt.max_steps = max_steps;
         opt.out_dir = out_dir;
@@ -206,7 +213,7 @@ int main(int argc, char** argv) {
             }
         });
         if (interrupted)
-            return 130; // the shell's convention for a run stopped by SIGINT
+            return 128 + stop_signal(); // the shell's convention: 130 for SIGINT, 143 SIGTERM
     } catch (const std::exception& e) {
         std::fprintf(stderr, "sabo: error: %s\n", e.what());
         return 1;

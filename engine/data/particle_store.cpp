@@ -52,6 +52,9 @@ FieldId ParticleStore::id(const std::string& name) const {
 }
 
 Index ParticleStore::add(Kind kind, const Vec3d& position) {
+    if (n_ >= limit_)
+        throw Error("the case makes more than " + std::to_string(limit_) + " particles (" +
+                    limit_why_ + "): check sph.dp and the sizes of the fills and structures");
     if (next_id_ > std::numeric_limits<ParticleId>::max())
         throw Error("too many particles: ids are 32-bit (at most 4,294,967,296 particles)");
     const std::size_t i = n_++;
@@ -109,6 +112,16 @@ void ParticleStore::permute(std::span<const Index> order, std::size_t keep) {
     ++generation_;
 }
 
+void ParticleStore::reset(std::size_t n, std::uint64_t next_id) {
+    for (auto& f : fields_) {
+        f.resize(0);
+        f.resize(n);
+    }
+    n_ = n;
+    next_id_ = next_id;
+    ++generation_;
+}
+
 void ParticleStore::drop_unconsumed() {
     if (n_ != 0)
         throw Error("drop_unconsumed: particles exist already");
@@ -121,6 +134,14 @@ void ParticleStore::shrink_to_fit() {
     for (auto& f : fields_)
         f.shrink_to_fit();
     scratch_ = {};
+}
+
+std::size_t ParticleStore::bytes_per_particle() const {
+    std::size_t b = 0;
+    for (const auto& f : fields_)
+        if (f.stored())
+            b += f.element_size();
+    return b;
 }
 
 std::size_t ParticleStore::bytes() const {

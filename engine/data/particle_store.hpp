@@ -3,6 +3,7 @@
 #pragma once
 #include "data/field.hpp"
 
+#include <limits>
 #include <map>
 #include <vector>
 
@@ -46,6 +47,18 @@ public:
     /// After every module has declared its fields, before any particle exists: on-demand
     /// fields that no module declared without the flag stop being stored (FieldSpec::on_demand).
     void drop_unconsumed();
+    /// For a resumed run: n particles of zero values in every stored field (the caller copies
+    /// the checkpoint's values in), ids to continue from next_id.
+    void reset(std::size_t n, std::uint64_t next_id);
+    std::uint64_t next_id() const { return next_id_; }
+    /// add() refuses a particle past this count, with `why` in the error (set-up's guard
+    /// against a dp far too small for the case).
+    void set_limit(std::size_t n, std::string why) {
+        limit_ = n;
+        limit_why_ = std::move(why);
+    }
+    /// Bytes per particle of the stored fields.
+    std::size_t bytes_per_particle() const;
     /// Drops every field's spare capacity and the sort's scratch (after set-up).
     void shrink_to_fit();
     /// Bytes held by all fields (for memory estimates).
@@ -60,6 +73,8 @@ private:
     std::map<std::string, FieldId> by_name_;
     std::size_t n_ = 0;
     std::uint64_t next_id_ = 0;
+    std::size_t limit_ = std::numeric_limits<std::size_t>::max();
+    std::string limit_why_;
     std::uint64_t generation_ = 0;
     FieldId id_ = 0, kind_ = 0, pos_ = 0;
 };

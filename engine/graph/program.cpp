@@ -121,6 +121,8 @@ void PhaseProgram::finish() {
     begin();
     try {
         std::rethrow_exception(e);
+    } catch (const ParticleError& ex) {
+        throw ParticleError("node '" + node + "': " + ex.what(), ex.id());
     } catch (const std::exception& ex) {
         throw Error("node '" + node + "': " + ex.what());
     } catch (...) {

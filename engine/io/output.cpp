@@ -3,13 +3,30 @@
 
 #include "core/error.hpp"
 
-#include <hdf5.h>
+#include "io/h5util.hpp"
+
+#include <fcntl.h>
 #include <sys/resource.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
 
 #include <cstdio>
 #include <sstream>
 
 namespace sabo {
+
+void sync_file(const std::filesystem::path& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY);
+    if (fd < 0 || ::fsync(fd) != 0) {
+        const int e = errno;
+        if (fd >= 0)
+            ::close(fd);
+        throw Error(path.string() + ": cannot flush to disk: " + std::strerror(e));
+    }
+    ::close(fd);
+}
 
 void write_file_atomic(const std::filesystem::path& path, const std::string& text) {
     const auto tmp = path.string() + ".tmp";
@@ -19,9 +36,11 @@ void write_file_atomic(const std::filesystem::path& path, const std::string& tex
             throw Error(tmp + ": cannot write");
         out << text;
         out.flush();
+        out.close();
         if (!out)
-            throw Error(tmp + ": write failed");
+            throw Error(tmp + ": write failed (disk full?)");
     }
+    sync_file(tmp);
     std::filesystem::rename(tmp, path);
 }
 
@@ -38,14 +57,40 @@ std::size_t peak_rss_bytes() {
 }
 
 CsvWriter::CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns,
-                     int digits)
-    : out_(path, std::ios::trunc), ncol_(columns.size()), digits_(digits) {
+                     int digits, std::optional<double> resume_time)
+    : path_(path), ncol_(columns.size()), digits_(digits) {
+    std::string header;
+    for (std::size_t i = 0; i < columns.size(); ++i)
+        header += (i ? "," : "") + columns[i];
+    if (resume_time && std::filesystem::exists(path)) {
+        std::ifstream in(path);
+        std::string line, kept;
+        if (!std::getline(in, line) || line != header)
+            throw Error(path.string() + ": its columns are not this run's; cannot resume it");
+        kept = line + "\n";
+        // Rows are in time order; the first past the checkpoint's time ends what is kept.
+        const double limit = *resume_time * (1 + 1e-12) + 1e-300;
+        while (std::getline(in, line)) {
+            char* end = nullptr;
+            const double t = std::strtod(line.c_str(), &end);
+            if (end == line.c_str() || t > limit)
+                break;
+            kept += line + "\n";
+        }
+        in.close();
+        write_file_atomic(path, kept);
+        out_.open(path, std::ios::app);
+        if (!out_)
+            throw Error(path.string() + ": cannot write");
+        return;
+    }
+    out_.open(path, std::ios::trunc);
     if (!out_)
         throw Error(path.string() + ": cannot write");
-    for (std::size_t i = 0; i < columns.size(); ++i)
-        out_ << (i ? "," : "") << columns[i];
-    out_ << "\n";
+    out_ << header << "\n";
     out_.flush();
+    if (!out_)
+        throw Error(path.string() + ": write failed (disk full?)");
 }
 
 void CsvWriter::row(const std::vector<double>& v) {
@@ -56,34 +101,96 @@ void CsvWriter::row(const std::vector<double>& v) {
     }
     out_ << "\n";
     out_.flush();
+    if (!out_)
+        throw Error(path_.string() + ": write failed (disk full?)");
 }
 
+namespace h5 {
 namespace {
-/// HDF5 and XDMF names of the scalar types snapshots store.
-struct ScalarType {
-    FieldType type;
-    hid_t (*h5)(); // the H5T_NATIVE_* ids are run-time values, so they are looked up on use
-    const char* xdmf;
-    int precision;
-};
-const ScalarType kScalarTypes[] = {
-    {FieldType::f32, [] { return H5T_NATIVE_FLOAT; }, "Float", 4},
-    {FieldType::f64, [] { return H5T_NATIVE_DOUBLE; }, "Float", 8},
-    {FieldType::i32, [] { return H5T_NATIVE_INT32; }, "Int", 4},
-    {FieldType::u8, [] { return H5T_NATIVE_UINT8; }, "UChar", 1},
-    {FieldType::u32, [] { return H5T_NATIVE_UINT32; }, "UInt", 4},
-    {FieldType::u64, [] { return H5T_NATIVE_UINT64; }, "UInt", 8},
-};
+std::mutex& hdf5_mutex() {
+    static std::mutex m;
+    return m;
+}
+} // namespace
+
+Lock::Lock() : lock_(hdf5_mutex()) {
+    // Before the library's first call: no clean-up at exit. After a failed close (a full disk)
+    // HDF5 keeps a half-closed file that its exit handler then crashes on; the process's
+    // files are closed by the system anyway, and every successful write closed its own.
+    static const bool no_atexit = (H5dont_atexit(), true);
+    (void)no_atexit;
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+}
+
+void write_file(const std::filesystem::path& path,
+                const std::function<void(hid_t file, const std::string& tmp)>& fill) {
+    Lock lock;
+    const std::string tmp = path.string() + ".tmp";
+    try {
+        // H5F_CLOSE_SEMI: a close with an object still open fails instead of leaving the file
+        // open, to be written after the rename (a truncated file under the final name).
+        Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "H5Pcreate failed");
+        if (H5Pset_fclose_degree(fapl, H5F_CLOSE_SEMI) < 0)
+            throw Error("H5Pset_fclose_degree failed");
+        Id file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose,
+                tmp + ": cannot create HDF5 file (disk full?)");
+        fill(file, tmp);
+        file.close(tmp + ": cannot close (disk full?)");
+        sync_file(tmp);
+    } catch (...) {
+        std::error_code ec;
+        std::filesystem::remove(tmp, ec);
+        throw;
+    }
+    std::filesystem::rename(tmp, path);
+    sync_file(path.parent_path().empty() ? std::filesystem::path(".") : path.parent_path());
+}
+
 const ScalarType& scalar_type(FieldType t) {
+    static const ScalarType kScalarTypes[] = {
+        {FieldType::f32, [] { return H5T_NATIVE_FLOAT; }, "Float", 4},
+        {FieldType::f64, [] { return H5T_NATIVE_DOUBLE; }, "Float", 8},
+        {FieldType::i32, [] { return H5T_NATIVE_INT32; }, "Int", 4},
+        {FieldType::u8, [] { return H5T_NATIVE_UINT8; }, "UChar", 1},
+        {FieldType::u32, [] { return H5T_NATIVE_UINT32; }, "UInt", 4},
+        {FieldType::u64, [] { return H5T_NATIVE_UINT64; }, "UInt", 8},
+    };
     for (const auto& s : kScalarTypes)
         if (s.type == t)
             return s;
-    throw Error(std::string("snapshot arrays must be scalar typed, got ") + field_type_name(t));
+    throw Error(std::string("HDF5 arrays must be scalar typed, got ") + field_type_name(t));
 }
-hid_t h5_type(FieldType t) {
-    return scalar_type(t).h5();
+
+void write_dataset(hid_t loc, const std::string& name, FieldType type, std::size_t rows,
+                   std::size_t comps, const void* data, const std::string& file) {
+    hsize_t dims[2] = {rows, comps};
+    const int rank = comps == 1 ? 1 : 2;
+    Id sp(H5Screate_simple(rank, dims, nullptr), H5Sclose, "H5Screate_simple failed");
+    Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "H5Pcreate failed");
+    if (H5Pset_obj_track_times(dcpl, false) < 0)
+        throw Error("H5Pset_obj_track_times failed");
+    if (rows > 0) {
+        // Chunks of about 1 MiB (whole rows); an empty dataset stays contiguous (it has no
+        // data to checksum, and a chunk may not exceed a fixed zero extent).
+        const std::size_t row_bytes = comps * H5Tget_size(native(type));
+        hsize_t chunk[2] = {std::clamp<hsize_t>((1u << 20) / row_bytes, 1, rows), comps};
+        if (H5Pset_chunk(dcpl, rank, chunk) < 0 || H5Pset_fletcher32(dcpl) < 0)
+            throw Error(file + ": cannot set the chunking and checksum of dataset " + name);
+    }
+    Id ds(H5Dcreate2(loc, name.c_str(), native(type), sp, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+          file + ": cannot create dataset " + name);
+    if (rows > 0 && H5Dwrite(ds, native(type), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+        throw Error(file + ": cannot write dataset " + name + " (disk full?)");
 }
-} // namespace
+
+void write_attribute(hid_t loc, const std::string& name, double v, const std::string& file) {
+    Id sp(H5Screate(H5S_SCALAR), H5Sclose, "H5Screate failed");
+    Id at(H5Acreate2(loc, name.c_str(), H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+          file + ": cannot create attribute " + name);
+    if (H5Awrite(at, H5T_NATIVE_DOUBLE, &v) < 0)
+        throw Error(file + ": cannot write attribute " + name);
+}
+} // namespace h5
 
 SnapshotWriter::SnapshotWriter(std::filesystem::path dir) : dir_(std::move(dir)) {
     thread_ = std::thread([this] { loop(); });
@@ -140,60 +247,13 @@ void SnapshotWriter::loop() {
     }
 }
 
-namespace {
-/// Closes an HDF5 id on scope exit; a negative id (a failed create) throws naming what failed.
-class H5Id {
-public:
-    H5Id(hid_t id, herr_t (*close)(hid_t), const std::string& what) : id_(id), close_(close) {
-        if (id_ < 0)
-            throw Error(what);
-    }
-    ~H5Id() { close_(id_); }
-    H5Id(const H5Id&) = delete;
-    H5Id& operator=(const H5Id&) = delete;
-    operator hid_t() const { return id_; }
-
-private:
-    hid_t id_;
-    herr_t (*close_)(hid_t);
-};
-} // namespace
-
 void write_h5_arrays(const std::filesystem::path& path, double time,
                      const std::vector<SnapshotArray>& arrays) {
-    static std::mutex hdf5;
-    std::lock_guard lock(hdf5);
-    const auto tmp = path.string() + ".tmp";
-    try {
-        H5Id file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                  tmp + ": cannot create HDF5 file");
-        // No object timestamps: identical inputs give byte-identical files.
-        H5Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "H5Pcreate failed");
-        H5Pset_obj_track_times(dcpl, false);
-        {
-            H5Id sp(H5Screate(H5S_SCALAR), H5Sclose, "H5Screate failed");
-            H5Id at(H5Acreate2(file, "time", H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT),
-                    H5Aclose, tmp + ": cannot create attribute time");
-            if (H5Awrite(at, H5T_NATIVE_DOUBLE, &time) < 0)
-                throw Error(tmp + ": cannot write attribute time");
-        }
-        for (const auto& a : arrays) {
-            hsize_t dims[2] = {a.rows, a.comps};
-            H5Id sp(H5Screate_simple(a.comps == 1 ? 1 : 2, dims, nullptr), H5Sclose,
-                    "H5Screate_simple failed");
-            H5Id ds(H5Dcreate2(file, a.name.c_str(), h5_type(a.type), sp, H5P_DEFAULT, dcpl,
-                               H5P_DEFAULT),
-                    H5Dclose, tmp + ": cannot create dataset " + a.name);
-            if (a.rows > 0 &&
-                H5Dwrite(ds, h5_type(a.type), H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) < 0)
-                throw Error(tmp + ": cannot write dataset " + a.name);
-        }
-    } catch (...) {
-        std::error_code ec;
-        std::filesystem::remove(tmp, ec);
-        throw;
-    }
-    std::filesystem::rename(tmp, path);
+    h5::write_file(path, [&](hid_t file, const std::string& tmp) {
+        h5::write_attribute(file, "time", time, tmp);
+        for (const auto& a : arrays)
+            h5::write_dataset(file, a.name, a.type, a.rows, a.comps, a.data.data(), tmp);
+    });
 }
 
 void SnapshotWriter::write(const Snapshot& s) {
@@ -206,6 +266,45 @@ void SnapshotWriter::write(const Snapshot& s) {
         w.arrays.emplace_back(a.name, a.type, a.comps);
     }
     written_.push_back(std::move(w));
+    write_xdmf();
+}
+
+std::string SnapshotWriter::index() const {
+    // One line per snapshot: time, file, rows, then name:type:comps per array (dataset names
+    // have no spaces or colons).
+    std::ostringstream o;
+    for (const auto& w : written_) {
+        char t[40];
+        std::snprintf(t, sizeof t, "%.17g", w.time);
+        o << t << ' ' << w.file << ' ' << w.rows;
+        for (const auto& [name, type, comps] : w.arrays)
+            o << ' ' << name << ':' << static_cast<int>(type) << ':' << comps;
+        o << '\n';
+    }
+    return o.str();
+}
+
+void SnapshotWriter::restore_index(const std::string& text) {
+    std::istringstream in(text);
+    std::string line;
+    written_.clear();
+    while (std::getline(in, line)) {
+        std::istringstream l(line);
+        Written w{};
+        if (!(l >> w.time >> w.file >> w.rows))
+            throw Error("checkpoint: bad snapshot index line '" + line + "'");
+        std::string a;
+        while (l >> a) {
+            const auto c1 = a.find(':'), c2 = a.rfind(':');
+            if (c1 == std::string::npos || c2 == c1)
+                throw Error("checkpoint: bad snapshot index entry '" + a + "'");
+            w.arrays.emplace_back(a.substr(0, c1),
+                                  static_cast<FieldType>(std::stoi(a.substr(c1 + 1, c2 - c1 - 1))),
+                                  std::stoul(a.substr(c2 + 1)));
+        }
+        if (std::filesystem::exists(dir_ / w.file))
+            written_.push_back(std::move(w));
+    }
     write_xdmf();
 }
 
@@ -229,7 +328,7 @@ void SnapshotWriter::write_xdmf() {
         for (const auto& [name, type, comps] : w.arrays) {
             if (name == "position" || name == "connectivity")
                 continue;
-            const auto& st = scalar_type(type);
+            const auto& st = h5::scalar_type(type);
             const char* nt = st.xdmf;
             const int prec = st.precision;
             o << "    <Attribute Name=\"" << name << "\" AttributeType=\""

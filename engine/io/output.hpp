@@ -11,13 +11,17 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <vector>
 
 namespace sabo {
 
-/// Writes to PATH.tmp then renames over PATH, so readers never see a partial file.
+/// Writes to PATH.tmp, flushes it to the disk (fsync) and renames it over PATH, so readers
+/// never see a partial file and a crash leaves the previous one whole. Every write is checked.
 void write_file_atomic(const std::filesystem::path& path, const std::string& text);
+/// fsync of a written file (and of its directory after a rename); throws naming it.
+void sync_file(const std::filesystem::path& path);
 /// JSON text of a TOML table (run.json is built as a table).
 std::string to_json(const toml::table& t);
 /// Peak resident set size of this process in bytes.
@@ -28,12 +32,16 @@ class CsvWriter {
 public:
     CsvWriter() = default;
     /// digits: significant digits per value (9 keeps a float exactly, 17 a double).
+    /// resume_time (a resumed run, Simulation::resumed_at()): an existing file with the same
+    /// header keeps its rows up to that time (the first column) and is appended to; rows past
+    /// it (written after the checkpoint, before the stop) are dropped.
     CsvWriter(const std::filesystem::path& path, const std::vector<std::string>& columns,
-              int digits = 9);
+              int digits = 9, std::optional<double> resume_time = std::nullopt);
     void row(const std::vector<double>& values);
     bool is_open() const { return out_.is_open(); }
 
 private:
+    std::filesystem::path path_;
     std::ofstream out_;
     std::size_t ncol_ = 0;
     int digits_ = 9;
@@ -69,6 +77,11 @@ public:
     void submit(Snapshot s);
     /// Waits for all queued snapshots; rethrows a writer error.
     void flush();
+    /// The snapshots written so far, as text (for checkpoints; call after flush()).
+    std::string index() const;
+    /// A resumed run's writer: takes over a checkpoint's index (the snapshots whose files are
+    /// in this directory) and rewrites particles.xdmf to list only those.
+    void restore_index(const std::string& text);
 
 private:
     void loop();

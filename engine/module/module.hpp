@@ -3,6 +3,7 @@
 // series at output times and adds its metrics to run.json. The engine never names a module.
 #pragma once
 #include "graph/node.hpp"
+#include "io/checkpoint.hpp"
 #include "io/config.hpp"
 
 #include <limits>
@@ -80,11 +81,20 @@ public:
     virtual void sample(Simulation&) {}
     /// Adds this module's results to run.json "metrics" at the end.
     virtual void report(const Simulation&, toml::table& /*metrics*/) {}
+    /// Checkpoints: saves what this module carries from one step to the next besides particle
+    /// fields and globals, which the engine saves (body tables, bond states, contact springs,
+    /// running maxima). Whatever a later step reads and the case does not set up again must be
+    /// here, or a resumed run drifts from the uninterrupted one (tests/regression/test_restart.py).
+    virtual void save_state(const Simulation&, StateWriter&) const {}
+    /// Restores it in a resumed run: called after setup() (so tables sized by the case exist)
+    /// and after the engine restored the fields, globals and time.
+    virtual void load_state(Simulation&, const StateReader&) {}
 };
 
 /// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout, or the
 /// shared objects modules publish (BlockSystem, WallGeometry). 4: WrenchSource sub-cycle hooks.
-/// 5: FieldSpec::on_demand, Field::stored(), 32-bit particle ids (ParticleId).
+/// 5: FieldSpec::on_demand, Field::stored(), 32-bit particle ids (ParticleId), save_state and
+/// load_state.
 constexpr int kPluginAbi = 5;
 
 } // namespace sabo

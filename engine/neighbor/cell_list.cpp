@@ -9,6 +9,7 @@
 #include <tbb/parallel_scan.h>
 
 #include <algorithm>
+#include <cmath>
 
 namespace sabo {
 
@@ -16,13 +17,29 @@ CellGrid::CellGrid(const Domain& d, double radius) : domain_(d), radius_(radius)
     const Vec3d L = d.length();
     for (int a = 0; a < 3; ++a) {
         if (d.periodic[a] && L[a] < radius)
-            throw Error("periodic axis " + std::string(1, "xyz"[a]) + " of the domain is " +
-                        std::to_string(L[a]) + " m long, shorter than the interaction radius " +
-                        std::to_string(radius) + " m");
-        dims_[a] = std::max(1, static_cast<int>(std::floor(L[a] / radius * (1 + 1e-12))));
+            throw Error("the domain's periodic axis " + std::string(1, "xyz"[a]) +
+                        " (domain.periodic) is " + std::to_string(L[a]) +
+                        " m long (domain.min/max), shorter than the interaction radius " +
+                        std::to_string(radius) + " m (2h, from sph.dp and sph.coefh)");
+        const double cells = std::floor(L[a] / radius * (1 + 1e-12));
+        // Bucket ids are 32-bit (two per cell): a domain of more cells than that is an input
+        // error (a domain far too large for dp), named before anything is allocated.
+        if (!std::isfinite(cells) || cells > 1e9)
+            throw Error("the domain's " + std::string(1, "xyz"[a]) + " extent, " +
+                        std::to_string(L[a]) +
+                        " m, spans too many cells of the interaction "
+                        "radius " +
+                        std::to_string(radius) + " m (check domain.min/max and sph.dp)");
+        dims_[a] = std::max(1, static_cast<int>(cells));
         size_[a] = L[a] / dims_[a];
         inv_size_[a] = 1.0 / size_[a];
     }
+    // About 20 B per cell (CSR offsets, histograms): 2e8 cells are 4 GB before any particle.
+    if (double(dims_[0]) * dims_[1] * dims_[2] > 2e8)
+        throw Error("the domain spans " + std::to_string(dims_[0]) + " x " +
+                    std::to_string(dims_[1]) + " x " + std::to_string(dims_[2]) +
+                    " cells of the interaction radius " + std::to_string(radius) +
+                    " m, more than 2e8 (check domain.min/max and sph.dp)");
 }
 
 void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,

@@ -2,6 +2,7 @@
 #include "runtime/simulation.hpp"
 
 #include "core/log.hpp"
+#include "io/checkpoint.hpp"
 #include "runtime/signals.hpp"
 
 #include <tbb/parallel_for.h>
@@ -13,8 +14,10 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <numeric>
+#include <sstream>
 #if defined(__GLIBC__)
 #include <malloc.h>
 #endif
@@ -71,17 +74,40 @@ void Simulation::read_engine_keys(Section root) {
         stem = std::filesystem::path(config_.file()).stem().string();
     case_name_ = c.string("name", stem);
     end_time_ = c.number("end_time");
-    if (options_.end_time)
-        end_time_ = *options_.end_time; // before the defaults that derive from it
     if (!(end_time_ > 0) || !std::isfinite(end_time_))
         c.fail("end_time", "must be finite and > 0");
+    // --end-time before the defaults that derive from it; 0 (set-up and the t = 0 outputs
+    // only) keeps the case's for them.
+    if (options_.end_time) {
+        if (!(*options_.end_time >= 0) || !std::isfinite(*options_.end_time))
+            throw Error("--end-time: must be finite and >= 0");
+        if (*options_.end_time > 0)
+            end_time_ = *options_.end_time;
+    }
     output_interval_ = c.number("output_interval", end_time_ / 20);
-    if (!(output_interval_ > 0))
-        c.fail("output_interval", "must be > 0");
+    if (!(output_interval_ > 0) || !std::isfinite(output_interval_))
+        c.fail("output_interval", "must be finite and > 0");
     sample_interval_ = c.number("sample_interval", std::min(output_interval_, end_time_ / 100));
-    if (!(sample_interval_ > 0))
-        c.fail("sample_interval", "must be > 0");
+    if (!(sample_interval_ > 0) || !std::isfinite(sample_interval_))
+        c.fail("sample_interval", "must be finite and > 0");
+    if (options_.end_time && *options_.end_time == 0)
+        end_time_ = 0;
+    // Checkpoints: every checkpoint_interval of simulated time (0: none) and every
+    // checkpoint_wall_interval of wall time (default 30 min; 0: none), and always when the
+    // run stops (end, --steps, SIGINT/SIGTERM).
+    checkpoint_interval_ = c.number("checkpoint_interval", 0.0);
+    if (!(checkpoint_interval_ >= 0) || !std::isfinite(checkpoint_interval_))
+        c.fail("checkpoint_interval", "must be >= 0 (simulated seconds; 0 for none)");
+    checkpoint_wall_interval_ = c.number("checkpoint_wall_interval", 1800.0);
+    if (!(checkpoint_wall_interval_ >= 0) || !std::isfinite(checkpoint_wall_interval_))
+        c.fail("checkpoint_wall_interval", "must be >= 0 (wall seconds; 0 for none)");
     sort_interval_ = c.integer("sort_interval", 10);
+    max_particles_ = c.number("max_particles", 0.0);
+    if (!(max_particles_ >= 0) || !std::isfinite(max_particles_))
+        c.fail("max_particles", "must be >= 0 (0: as many as fit in memory)");
+    max_excluded_fraction_ = c.number("max_excluded_fraction", 0.1);
+    if (!(max_excluded_fraction_ >= 0 && max_excluded_fraction_ <= 1))
+        c.fail("max_excluded_fraction", "must be in [0, 1]");
     if (sort_interval_ < 1)
         c.fail("sort_interval", "must be >= 1");
     const auto names = c.strings("modules", kDefaultModules);
@@ -161,6 +187,21 @@ void Simulation::setup() {
         m->declare(decl_);
     }
     store_.drop_unconsumed();
+    {
+        // Fields, cell list and buffers take about 1.5 x the fields' bytes per particle.
+        const double per = 1.5 * double(store_.bytes_per_particle());
+        const double mem = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGESIZE));
+        const double fit = mem > 0 ? 0.8 * mem / per : 1e18;
+        char why[160];
+        if (max_particles_ > 0)
+            std::snprintf(why, sizeof why, "case.max_particles");
+        else
+            std::snprintf(why, sizeof why,
+                          "about %.0f B each: 80 %% of this machine's %.1f GB; case.max_particles "
+                          "sets another limit",
+                          per, mem / 1e9);
+        store_.set_limit(static_cast<std::size_t>(max_particles_ > 0 ? max_particles_ : fit), why);
+    }
     for (auto& m : modules_)
         m->create_particles(*this);
     for (auto& m : modules_)
@@ -227,6 +268,86 @@ void Simulation::resort() {
     profiler_.record_engine("engine.sort", t0, now_ns());
 }
 
+std::string Simulation::describe_particle(std::size_t i) const {
+    if (i >= store_.size())
+        return "particle (none)";
+    static const char* kKinds[] = {"fluid", "boundary", "block"};
+    const std::uint8_t k = store_.kinds()[i];
+    const Vec3d x = store_.positions()[i];
+    char b[200];
+    std::snprintf(b, sizeof b, "particle id %llu (%s) at (%.6g, %.6g, %.6g)",
+                  static_cast<unsigned long long>(store_.get<ParticleId>(store_.id_field())[i]),
+                  k < 3 ? kKinds[k] : "excluded", x[0], x[1], x[2]);
+    return b;
+}
+
+void Simulation::check_health() {
+    const auto kind = store_.kinds();
+    const std::size_t n = store_.size();
+    constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+    for (FieldId f = 0; f < store_.field_count(); ++f) {
+        const Field& fld = store_.field(f);
+        const FieldType t = fld.spec().type;
+        if (!fld.stored() || !(t == FieldType::f32 || t == FieldType::f64 ||
+                               t == FieldType::vec3f || t == FieldType::vec3d))
+            continue;
+        const std::size_t comps = (t == FieldType::vec3f || t == FieldType::vec3d) ? 3 : 1;
+        const bool dbl = t == FieldType::f64 || t == FieldType::vec3d;
+        const KindMask mask = fld.spec().kinds;
+        const std::byte* raw = fld.raw();
+        // The first such particle (a min over indices: the same for any thread count).
+        const std::size_t bad = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, n, 8192), kNone,
+            [&](const tbb::blocked_range<std::size_t>& r, std::size_t first) {
+                if (first != kNone)
+                    return first;
+                for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                    if (!(mask & kind_bit(static_cast<Kind>(kind[i]))))
+                        continue;
+                    bool ok = true;
+                    for (std::size_t k = 0; k < comps; ++k)
+                        ok &=
+                            dbl ? std::isfinite(reinterpret_cast<const double*>(raw)[i * comps + k])
+                                : std::isfinite(reinterpret_cast<const float*>(raw)[i * comps + k]);
+                    if (!ok)
+                        return i;
+                }
+                return kNone;
+            },
+            [](std::size_t a, std::size_t b) { return std::min(a, b); });
+        if (bad == kNone)
+            continue;
+        // Steps are numbered from 0 in messages (step_ is the count of steps done).
+        throw Error("unstable run: non-finite '" + fld.name() + "' (set by " + fld.owner() +
+                    ") in step " + std::to_string(step_ - 1) +
+                    ", t = " + std::to_string(time_ - dt_) + " to " + std::to_string(time_) +
+                    " s: " + describe_particle(bad) + "; dt was " + std::to_string(dt_) +
+                    " s (a smaller sph.cfl may help); the last snapshot shows the state");
+    }
+}
+
+void Simulation::check_excluded() const {
+    const std::size_t fluid0 =
+        initial_counts_.count(Kind::fluid) ? initial_counts_.at(Kind::fluid) : 0;
+    const auto kind = store_.kinds();
+    const std::size_t lost =
+        excluded_ + tbb::parallel_reduce(
+                        tbb::blocked_range<std::size_t>(0, kind.size(), 16384), std::size_t(0),
+                        [&](const tbb::blocked_range<std::size_t>& r, std::size_t k) {
+                            for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                k += kind[i] == static_cast<std::uint8_t>(Kind::excluded);
+                            return k;
+                        },
+                        std::plus<>());
+    if (fluid0 > 0 && double(lost) > max_excluded_fraction_ * double(fluid0))
+        throw Error("the run lost " + std::to_string(lost) + " of its " + std::to_string(fluid0) +
+                    " fluid particles (" + std::to_string(100.0 * double(lost) / double(fluid0)) +
+                    " %), more than case.max_excluded_fraction = " +
+                    std::to_string(max_excluded_fraction_) + " allows, after step " +
+                    std::to_string(step_ - 1) + ", t = " + std::to_string(time_) +
+                    " s (excluded.h5 lists them and why)");
+}
+
 void Simulation::one_step() {
     const std::int64_t t0 = now_ns();
     if (step_ % sort_interval_ == 0)
@@ -236,15 +357,34 @@ void Simulation::one_step() {
     global("time") = time_;
     global("dt_next") = std::numeric_limits<double>::infinity();
     StepInfo info{Phase::predictor, time_, dt_, step_};
-    for (int k = 0; k < 2; ++k) {
-        info.phase = k == 0 ? Phase::predictor : Phase::corrector;
-        if (graphs_.empty())
-            staged_[k]->run(info);
-        else
-            graphs_[k]->run(info);
+    try {
+        for (int k = 0; k < 2; ++k) {
+            info.phase = k == 0 ? Phase::predictor : Phase::corrector;
+            if (graphs_.empty())
+                staged_[k]->run(info);
+            else
+                graphs_[k]->run(info);
+        }
+    } catch (const ParticleError& e) {
+        // The step has stopped, so the particle's position can be read now.
+        const auto ids = store_.get<ParticleId>(store_.id_field());
+        const std::size_t n = ids.size();
+        const std::size_t at = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, n, 16384), n,
+            [&](const tbb::blocked_range<std::size_t>& r, std::size_t f) {
+                for (std::size_t i = r.begin(); i < r.end() && f == n; ++i)
+                    if (ids[i] == e.id())
+                        f = i;
+                return f;
+            },
+            [](std::size_t a, std::size_t b) { return std::min(a, b); });
+        throw Error(std::string(e.what()) + " in step " + std::to_string(step_) + ": " +
+                    describe_particle(at));
     }
     time_ += dt_;
     ++step_;
+    check_health();
+    check_excluded();
     const double next = global("dt_next");
     if (std::isfinite(next))
         dt_ = next;
@@ -360,8 +500,9 @@ void Simulation::output() {
     if (writer_)
         writer_->submit(make_snapshot());
     last_output_time_ = time_;
-    next_output_ += output_interval_;
-    while (next_output_ <= time_ + 1e-12)
+    // Past the times already due; an extra snapshot (the one at a stop) shifts nothing, so a
+    // stopped and resumed run writes the uninterrupted run's snapshots too.
+    while (next_output_ <= time_ + 1e-9 * output_interval_)
         next_output_ += output_interval_;
 }
 
@@ -369,7 +510,8 @@ void Simulation::progress(bool force) {
     const std::int64_t now = now_ns();
     const double wall = (now - wall_start_) * 1e-9;
     const double rate = step_ns_ > 0 ? particle_steps_ / (step_ns_ * 1e-9) : 0;
-    const double eta = time_ > 0 ? wall * (end_time_ - time_) / time_ : NAN;
+    const double done = time_ - run_start_time_; // of this run (a resumed one starts later)
+    const double eta = done > 0 ? wall * (end_time_ - time_) / done : NAN;
     char line[200];
     std::snprintf(line, sizeof line,
                   "t = %.4f / %.4f s  step %lld  dt %.3e s  %.3g particles/s  ETA %s", time_,
@@ -396,8 +538,10 @@ toml::table Simulation::summary(const std::string& status, const std::string& re
     t.insert("case_file", config_.file());
     t.insert("parameters", config_.table());
     t.insert("build", toml::table{{"version", SABO_VERSION},
+                                  {"source", SABO_SOURCE_ID},
                                   {"type", SABO_BUILD_TYPE},
-                                  {"compiler", SABO_COMPILER}});
+                                  {"compiler", SABO_COMPILER},
+                                  {"arch", SABO_ARCH_BUILT}});
     t.insert("threads", tbb::this_task_arena::max_concurrency());
     t.insert("executor", options_.executor);
     toml::table parts, initial;
@@ -437,10 +581,234 @@ void Simulation::write_run_json(const std::string& status, const std::string& re
     write_file_atomic(out_dir_ / "run.json", to_json(summary(status, reason)));
 }
 
+namespace {
+constexpr const char* kCheckpointFormat = "sabo checkpoint 1";
+
+std::string build_id() {
+    return std::string(SABO_VERSION) + " (" + SABO_SOURCE_ID + ") " + SABO_BUILD_TYPE + " " +
+           SABO_COMPILER + " " + SABO_ARCH_BUILT;
+}
+
+/// "path = value" lines of a TOML table, depth first in key order.
+void flatten(const toml::node& n, const std::string& path, std::string& out) {
+    if (const auto* t = n.as_table()) {
+        for (const auto& [k, v] : *t)
+            flatten(v, path.empty() ? std::string(k.str()) : path + "." + std::string(k.str()),
+                    out);
+    } else if (const auto* a = n.as_array()) {
+        for (std::size_t i = 0; i < a->size(); ++i)
+            flatten(*a->get(i), path + "[" + std::to_string(i) + "]", out);
+    } else {
+        std::ostringstream o;
+        o << toml::toml_formatter{n};
+        out += path + " = " + o.str() + "\n";
+    }
+}
+
+std::string joined(const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& x : v)
+        s += x + "\n";
+    return s;
+}
+
+std::vector<std::string> lines(const std::string& s) {
+    std::vector<std::string> out;
+    std::istringstream in(s);
+    for (std::string l; std::getline(in, l);)
+        out.push_back(l);
+    return out;
+}
+
+/// A name -> value map as two items: key.names (one per line) and key.values.
+template <class V>
+void put_map(StateWriter& w, const std::string& key, const std::map<std::string, V>& m) {
+    std::vector<std::string> names;
+    std::vector<V> values;
+    for (const auto& [k, v] : m) {
+        names.push_back(k);
+        values.push_back(v);
+    }
+    w.put(key + ".names", joined(names));
+    w.put(key + ".values", values);
+}
+/// Reads it back into m; without add, every name must be in m already (a dt limit this case
+/// registered).
+template <class V>
+void get_map(const StateReader& r, const std::string& key, std::map<std::string, V>& m, bool add) {
+    std::string s;
+    std::vector<V> values;
+    r.get(key + ".names", s);
+    r.get(key + ".values", values);
+    const auto names = lines(s);
+    if (names.size() != values.size())
+        r.fail(key + ".values", "does not match " + key + ".names");
+    for (std::size_t i = 0; i < names.size(); ++i) {
+        if (!add && !m.count(names[i]))
+            r.fail(key + ".names", "names '" + names[i] + "', which this case has not");
+        m[names[i]] = values[i];
+    }
+}
+} // namespace
+
+template <class IO, class Self> void Simulation::carried(IO io, Self& s) {
+    io("time", s.time_);
+    io("dt", s.dt_);
+    io("step", s.step_);
+    io("next_output", s.next_output_);
+    io("next_sample", s.next_sample_);
+    io("next_checkpoint", s.next_checkpoint_);
+    io("last_output_time", s.last_output_time_);
+    io("snapshot_index", s.snapshot_index_);
+    io("excluded", s.excluded_);
+}
+
+std::string Simulation::resumable_parameters() const {
+    toml::table t = config_.table();
+    if (auto* c = t["case"].as_table())
+        for (const char* k : {"end_time", "checkpoint_interval", "checkpoint_wall_interval"})
+            c->erase(k);
+    std::string out;
+    flatten(t, "", out);
+    return out;
+}
+
+void Simulation::write_checkpoint() {
+    if (!options_.write_output)
+        return;
+    const std::int64_t t0 = now_ns();
+    if (writer_)
+        writer_->flush();
+    CheckpointData data;
+    data.time = time_;
+    for (FieldId f = 0; f < store_.field_count(); ++f) {
+        const Field& fld = store_.field(f);
+        if (!fld.stored())
+            continue;
+        FieldImage img{fld.name(), fld.spec().type, fld.size(), {}};
+        img.bytes.assign(fld.raw(), fld.raw() + fld.size() * fld.element_size());
+        data.fields.push_back(std::move(img));
+    }
+    StateWriter& e = data.state["engine"];
+    e.put("format", std::string(kCheckpointFormat));
+    e.put("build", build_id());
+    e.put("parameters", resumable_parameters());
+    carried(StateSave{e}, *this);
+    e.put("next_id", store_.next_id());
+    put_map(e, "globals", globals_);
+    put_map(e, "dt_limits", dt_limits_);
+    std::vector<std::uint64_t> counts;
+    for (Kind k : {Kind::fluid, Kind::boundary, Kind::block})
+        counts.push_back(initial_counts_.count(k) ? initial_counts_.at(k) : 0);
+    e.put("initial_counts", counts);
+    e.put("snapshots", writer_ ? writer_->index() : std::string());
+    for (const auto& m : modules_) {
+        StateWriter w;
+        m->save_state(*this, w);
+        if (!w.items().empty())
+            data.state["module." + m->name()] = std::move(w);
+    }
+    sabo::write_checkpoint(out_dir_ / "checkpoint.h5", data);
+    last_checkpoint_ns_ = now_ns();
+    profiler_.record_engine("engine.checkpoint", t0, last_checkpoint_ns_);
+}
+
+void Simulation::restore_checkpoint() {
+    const std::string file = options_.resume.string();
+    LoadedCheckpoint ck = read_checkpoint(options_.resume);
+    auto owner = [&](const std::string& name) {
+        auto it = ck.state.find(name);
+        return StateReader(file, name,
+                           it == ck.state.end() ? std::map<std::string, StateItem>{}
+                                                : std::move(it->second));
+    };
+    const StateReader e = owner("engine");
+    std::string s;
+    e.get("format", s);
+    if (s != kCheckpointFormat)
+        throw Error(file + ": checkpoint format '" + s + "', this build reads '" +
+                    kCheckpointFormat + "'");
+    e.get("build", s);
+    if (s != build_id())
+        throw Error(file + ": written by sabo " + s + "; this is " + build_id() +
+                    " (a checkpoint is read by the build that wrote it)");
+    e.get("parameters", s);
+    if (s != resumable_parameters()) {
+        const auto a = lines(s), b = lines(resumable_parameters());
+        std::string diff;
+        for (const auto& l : a)
+            if (std::find(b.begin(), b.end(), l) == b.end())
+                diff += "\n  checkpoint: " + l;
+        for (const auto& l : b)
+            if (std::find(a.begin(), a.end(), l) == a.end())
+                diff += "\n  this run:   " + l;
+        throw Error(file +
+                    ": the case differs from the one the checkpoint was written with "
+                    "(only case.end_time and the checkpoint intervals may change):" +
+                    diff);
+    }
+    // Fields: exactly this run's stored fields, of the same types and one length.
+    std::map<std::string, const FieldImage*> images;
+    for (const auto& f : ck.fields)
+        images[f.name] = &f;
+    std::size_t rows = ck.fields.empty() ? 0 : ck.fields.front().rows;
+    for (FieldId f = 0; f < store_.field_count(); ++f) {
+        const Field& fld = store_.field(f);
+        if (!fld.stored())
+            continue;
+        auto it = images.find(fld.name());
+        if (it == images.end())
+            throw Error(file + ": has no field '" + fld.name() + "'");
+        if (it->second->type != fld.spec().type)
+            throw Error(file + ": field '" + fld.name() + "' is " +
+                        field_type_name(it->second->type) + ", this run's is " +
+                        field_type_name(fld.spec().type));
+        if (it->second->rows != rows)
+            throw Error(file + ": its fields have different lengths");
+        images.erase(it);
+    }
+    if (!images.empty())
+        throw Error(file + ": holds field '" + images.begin()->first +
+                    "', which no module of this case declares");
+    std::uint64_t next_id = 0;
+    e.get("next_id", next_id);
+    store_.reset(rows, next_id);
+    for (const auto& img : ck.fields) {
+        Field& fld = store_.field(store_.id(img.name));
+        std::memcpy(fld.raw(), img.bytes.data(), img.bytes.size());
+    }
+    carried(StateLoad{e}, *this);
+    get_map(e, "globals", globals_, true);
+    get_map(e, "dt_limits", dt_limits_, false);
+    std::vector<std::uint64_t> counts;
+    e.get("initial_counts", counts);
+    e.expect_size("initial_counts", counts, 3);
+    for (int k = 0; k < 3; ++k)
+        initial_counts_[static_cast<Kind>(k)] = counts[k];
+    for (auto& m : modules_) {
+        const StateReader r = owner("module." + m->name());
+        m->load_state(*this, r);
+        ck.state.erase("module." + m->name());
+    }
+    ck.state.erase("engine");
+    if (!ck.state.empty())
+        throw Error(file + ": holds the state of '" + ck.state.begin()->first +
+                    "', which this case does not run");
+    e.get("snapshots", s);
+    if (writer_)
+        writer_->restore_index(s);
+    resumed_at_ = time_;
+    log::info("resumed from {} at t = {:.6g} s, step {}", file, time_, step_);
+}
+
 bool Simulation::run() {
     install_stop_handlers();
-    out_dir_ =
-        options_.out_dir.empty() ? std::filesystem::path("out") / case_name_ : options_.out_dir;
+    // A resumed run writes where its checkpoint is, unless --out says otherwise.
+    out_dir_ = !options_.out_dir.empty()  ? options_.out_dir
+               : !options_.resume.empty() ? options_.resume.parent_path()
+                                          : std::filesystem::path("out") / case_name_;
+    if (out_dir_.empty())
+        out_dir_ = ".";
     wall_start_ = now_ns();
     tty_ = isatty(2);
     if (options_.write_output) {
@@ -453,15 +821,24 @@ bool Simulation::run() {
               store_.count(Kind::block), tbb::this_task_arena::max_concurrency(), options_.executor,
               out_dir_.string());
     try {
-        for (auto& m : modules_)
-            m->sample(*this);
-        next_sample_ = sample_interval_;
-        output();
+        if (!options_.resume.empty()) {
+            restore_checkpoint();
+        } else {
+            for (auto& m : modules_)
+                m->sample(*this);
+            next_sample_ = sample_interval_;
+            output();
+            next_checkpoint_ = checkpoint_interval_ > 0 ? checkpoint_interval_ : next_checkpoint_;
+        }
+        last_checkpoint_ns_ = now_ns();
+        run_start_time_ = time_;
         // Round-off allowances relative to each interval (one relative to the end time would
         // swallow whole intervals when the end is far away, as in a benchmark's open end).
         const double eps = 1e-9 * end_time_;
         const double eps_sample = 1e-9 * sample_interval_, eps_output = 1e-9 * output_interval_;
-        while (time_ < end_time_ - eps && (!options_.max_steps || step_ < *options_.max_steps) &&
+        const std::int64_t first_step = step_;
+        while (time_ < end_time_ - eps &&
+               (!options_.max_steps || step_ - first_step < *options_.max_steps) &&
                stop_signal() == 0) {
             one_step();
             if (time_ >= next_sample_ - eps_sample) {
@@ -472,13 +849,22 @@ bool Simulation::run() {
             }
             if (time_ >= next_output_ - eps_output)
                 output();
+            const bool sim_due = time_ >= next_checkpoint_ - 1e-9 * checkpoint_interval_;
+            const bool wall_due =
+                checkpoint_wall_interval_ > 0 &&
+                (now_ns() - last_checkpoint_ns_) * 1e-9 >= checkpoint_wall_interval_;
+            if (sim_due || wall_due) {
+                write_checkpoint();
+                while (next_checkpoint_ <= time_ + 1e-9 * checkpoint_interval_)
+                    next_checkpoint_ += checkpoint_interval_;
+            }
             progress(false);
         }
         if (last_output_time_ < time_)
             output();
         progress(true);
-        if (writer_)
-            writer_->flush();
+        // Whatever stopped the loop (the end, --steps, a signal), the run can go on from here.
+        write_checkpoint();
     } catch (const std::exception& e) {
         if (tty_ && !options_.quiet)
             std::fprintf(stderr, "\n");
@@ -487,7 +873,22 @@ bool Simulation::run() {
                 writer_->flush();
         } catch (...) {
         }
-        write_run_json("failed", e.what());
+        // A last snapshot of the state that failed, for inspection (it fails too, quietly,
+        // when writing is what failed).
+        try {
+            if (writer_) {
+                writer_->submit(make_snapshot());
+                writer_->flush();
+                log::warn("the state at the failure is in snapshot {} (t = {:.6g} s)",
+                          snapshot_index_ - 1, time_);
+            }
+        } catch (...) {
+        }
+        try {
+            write_run_json("failed", e.what());
+        } catch (const std::exception& e2) {
+            log::error("run.json not written: {}", e2.what());
+        }
         throw;
     }
     if (!options_.trace.empty())

@@ -29,7 +29,8 @@ struct RunOptions {
     std::filesystem::path out_dir;      ///< empty: out/<case name>
     std::vector<std::string> overrides; ///< --set key.path=value
     std::optional<double> end_time;
-    std::optional<std::int64_t> max_steps; ///< stop after this many steps (bench, tests)
+    std::optional<std::int64_t> max_steps; ///< stop after this many steps of this run (tests)
+    std::filesystem::path resume;          ///< checkpoint to continue from (--resume)
     std::string trace;                     ///< Chrome trace path, empty for none
     std::string executor = "graph";        ///< graph | staged
     bool quiet = false;
@@ -65,6 +66,9 @@ public:
     double time() const { return time_; }
     std::int64_t step() const { return step_; }
     double end_time() const { return end_time_; }
+    /// In a run resumed from a checkpoint, the checkpoint's time (series files keep their rows
+    /// up to it, CsvWriter); empty otherwise.
+    std::optional<double> resumed_at() const { return resumed_at_; }
 
     /// Named scalar parameters modules publish for each other at configure time (dp, h, c0...).
     void set_param(const std::string& name, double v) { params_[name] = v; }
@@ -113,10 +117,28 @@ private:
     void build_graphs();
     void one_step();
     void resort();
+    /// After each step: the first non-finite value of any stored field (at a particle of a kind
+    /// the field is for) stops the run, naming the field, step, time and particle.
+    void check_health();
+    /// "particle id N (kind) at (x, y, z)" for store index i.
+    std::string describe_particle(std::size_t i) const;
+    /// After each step: losing more than case.max_excluded_fraction of the initial fluid
+    /// stops the run.
+    void check_excluded() const;
     void output();
     Snapshot make_snapshot();
     void progress(bool force);
     void write_run_json(const std::string& status, const std::string& reason);
+    /// Writes out_dir/checkpoint.h5 (flushes the snapshot writer first, so that its index
+    /// names only complete files).
+    void write_checkpoint();
+    /// Continues from options_.resume: fields, time-step state, globals, modules' states.
+    void restore_checkpoint();
+    /// The case's parameters as "path = value" lines, without the keys a resumed run may
+    /// change (end time, checkpoint intervals).
+    std::string resumable_parameters() const;
+    /// The engine's time-step and output-schedule state, for both directions of a checkpoint.
+    template <class IO, class Self> static void carried(IO io, Self& s);
 
     const Registry& registry_;
     Config config_;
@@ -153,6 +175,13 @@ private:
     double time_ = 0, dt_ = 0, dt_initial_ = 0;
     std::int64_t step_ = 0;
     double next_output_ = 0, next_sample_ = 0, last_output_time_ = -1;
+    double checkpoint_interval_ = 0, checkpoint_wall_interval_ = 0;
+    double next_checkpoint_ = std::numeric_limits<double>::infinity();
+    std::int64_t last_checkpoint_ns_ = 0;
+    std::optional<double> resumed_at_;
+    double run_start_time_ = 0; ///< simulated time when this process's loop began
+    double max_excluded_fraction_ = 0.1;
+    double max_particles_ = 0; ///< case.max_particles, 0: what fits in the machine's memory
     double particle_steps_ = 0;
     int snapshot_index_ = 0;
     std::size_t excluded_ = 0;

@@ -469,12 +469,12 @@ public:
                  "vy_m_s",         "vz_m_s",    "ax_m_s2",  "ay_m_s2",  "az_m_s2",  "rotation_deg",
                  "displacement_m", "mass_kg",   "wx_rad_s", "wy_rad_s", "wz_rad_s", "Lx_kg_m2_s",
                  "Ly_kg_m2_s",     "Lz_kg_m2_s"},
-                17);
+                17, sim.resumed_at());
             std::vector<std::string> cols{"time_s", "target", "fx_N", "fy_N", "fz_N"};
             if (wall_force_)
                 for (const char* c : {"jx_N_s", "jy_N_s", "jz_N_s"})
                     cols.push_back(c);
-            forces_csv_ = CsvWriter(sim.out_dir() / "forces.csv", cols, 17);
+            forces_csv_ = CsvWriter(sim.out_dir() / "forces.csv", cols, 17, sim.resumed_at());
         }
         const double t = sim.time();
         for (std::size_t i = 0; i < sys_->bodies.size(); ++i) {
@@ -522,6 +522,88 @@ public:
         row(-1000, total, Vec3d::Zero());
         if (wall_force_)
             row(-2000, wall_total(), wall_impulse_);
+    }
+
+    /// What the module carries between steps (checkpoints). Contact candidates and springs
+    /// persist from step to step, the sub-cycle's saved copies and travel bookkeeping from
+    /// half-step to half-step; the rest is here because a later node may read it before it
+    /// rewrites it.
+    template <class IO, class Self> static void carried(IO io, Self& m) {
+        io("contact_force", m.contact_force_);
+        io("wall_contact", m.wall_contact_);
+        io("slot_limit", m.slot_limit_);
+        io("neff", m.neff_);
+        io("frames", m.frames_);
+        io("outside", m.outside_);
+        io("load_force", m.load_force_);
+        io("load_torque", m.load_torque_);
+        io("step0", m.step0_);
+        io("sub_arm", m.sub_arm_);
+        io("ref", m.ref_);
+        io("wall_mean", m.wall_mean_);
+        io("travel", m.travel_);
+        io("walls_fluid", m.walls_fluid_);
+        io("wall_impulse", m.wall_impulse_);
+        io("peak_fluid_force", m.peak_fluid_force_);
+        io("dem_dt", m.dem_dt_);
+        io("next_dem_dt", m.next_dem_dt_);
+        io("sub_steps", m.sub_steps_);
+        io("substeps_run", m.substeps_run_);
+        if (m.limit_)
+            io("limit", *m.limit_);
+    }
+
+    void save_state(const Simulation&, StateWriter& w) const override {
+        w.put("bodies", sys_->bodies);
+        put_packed(w, "candidates", cand_, ncand_);
+        put_packed(w, "springs", springs_, nsprings_);
+        put_packed(w, "saved_springs", saved_springs_, saved_nsprings_);
+        carried(StateSave{w}, *this);
+        metrics_.save(w);
+    }
+
+    void load_state(Simulation&, const StateReader& r) override {
+        std::vector<Body> bodies;
+        r.get("bodies", bodies);
+        r.expect_size("bodies", bodies, sys_->bodies.size());
+        sys_->bodies = std::move(bodies);
+        get_packed(r, "candidates", cand_, ncand_);
+        get_packed(r, "springs", springs_, nsprings_);
+        get_packed(r, "saved_springs", saved_springs_, saved_nsprings_);
+        carried(StateLoad{r}, *this);
+        metrics_.load(r);
+    }
+
+    /// Per-slot tables of kMaxContacts entries of which count[s] are used: only those are
+    /// saved (a checkpoint of the whole tables would be mostly unused entries).
+    template <class T>
+    static void put_packed(StateWriter& w, const std::string& key, const std::vector<T>& table,
+                           const std::vector<int>& count) {
+        std::vector<T> used;
+        for (std::size_t s = 0; s < count.size(); ++s)
+            for (int q = 0; q < count[s]; ++q)
+                used.push_back(table[s * kMaxContacts + std::size_t(q)]);
+        w.put(key, used);
+        w.put(key + ".count", count);
+        w.put(key + ".rows", table.size());
+    }
+    template <class T>
+    static void get_packed(const StateReader& r, const std::string& key, std::vector<T>& table,
+                           std::vector<int>& count) {
+        std::vector<T> used;
+        std::size_t rows = 0;
+        r.get(key, used);
+        r.get(key + ".count", count);
+        r.get(key + ".rows", rows);
+        table.assign(rows, T{});
+        std::size_t k = 0;
+        for (std::size_t s = 0; s < count.size(); ++s) {
+            if (count[s] < 0 || count[s] > kMaxContacts ||
+                k + std::size_t(count[s]) > used.size() || (s + 1) * kMaxContacts > rows)
+                r.fail(key, "does not match its counts");
+            for (int q = 0; q < count[s]; ++q)
+                table[s * kMaxContacts + std::size_t(q)] = used[k++];
+        }
     }
 
     void report(const Simulation& sim, toml::table& m) override {

@@ -13,6 +13,7 @@
 //   most upstream point along its `flow_direction` at t = 0. Excluded fluid counts as gone.
 #pragma once
 #include "blocks/block_system.hpp"
+#include "io/checkpoint.hpp"
 
 #include <toml++/toml.h>
 
@@ -116,6 +117,42 @@ public:
         metrics.insert("max_structure_deformation", deformation);
         if (std::isfinite(arrival))
             metrics.insert("front_arrival_time", arrival);
+    }
+
+    /// Checkpoints: the running maxima and the force history (the rest is set up again).
+    void save(StateWriter& w) const {
+        std::vector<double> peaks;
+        std::vector<std::uint64_t> nrises;
+        std::vector<std::pair<double, double>> rises;
+        for (const auto& m : per_) {
+            peaks.insert(peaks.end(), {m.peak_force, m.peak_time, m.max_deformation});
+            nrises.push_back(m.rises.size());
+            rises.insert(rises.end(), m.rises.begin(), m.rises.end());
+        }
+        w.put("metrics.peaks", peaks);
+        w.put("metrics.nrises", nrises);
+        w.put("metrics.rises", rises);
+    }
+    void load(const StateReader& r) {
+        std::vector<double> peaks;
+        std::vector<std::uint64_t> nrises;
+        std::vector<std::pair<double, double>> rises;
+        r.get("metrics.peaks", peaks);
+        r.get("metrics.nrises", nrises);
+        r.get("metrics.rises", rises);
+        r.expect_size("metrics.nrises", nrises, per_.size());
+        r.expect_size("metrics.peaks", peaks, 3 * per_.size());
+        std::size_t k = 0;
+        for (std::size_t s = 0; s < per_.size(); ++s) {
+            auto& m = per_[s];
+            m.peak_force = peaks[3 * s];
+            m.peak_time = peaks[3 * s + 1];
+            m.max_deformation = peaks[3 * s + 2];
+            if (k + nrises[s] > rises.size())
+                r.fail("metrics.rises", "is shorter than metrics.nrises says");
+            m.rises.assign(rises.begin() + long(k), rises.begin() + long(k + nrises[s]));
+            k += nrises[s];
+        }
     }
 
 private:

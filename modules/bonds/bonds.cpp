@@ -230,7 +230,8 @@ public:
             return;
         if (!csv_.is_open())
             csv_ = CsvWriter(sim.out_dir() / "bonds.csv",
-                             {"time_s", "structure", "bonds", "intact", "yielded", "broken"});
+                             {"time_s", "structure", "bonds", "intact", "yielded", "broken"}, 9,
+                             sim.resumed_at());
         for (const auto& c : counts())
             csv_.row({sim.time(), double(c.structure), double(c.total), double(c.intact),
                       double(c.yielded), double(c.broken)});
@@ -253,6 +254,33 @@ public:
                       sys_->structures[bonds_[i].structure].name, st.break_position[0],
                       st.break_position[1], st.break_position[2]);
         }
+    }
+
+    /// What the module carries between steps besides the committed bond states (checkpoints).
+    template <class IO, class Self> static void carried(IO io, Self& m) {
+        io("work", m.work_);
+        io("eval", m.eval_);
+        io("mid", m.mid_);
+        io("limits", m.limits_);
+        io("force", m.force_);
+        io("torque", m.torque_);
+        io("first_logged", m.first_logged_);
+        io("written_broken", m.written_broken_);
+        if (m.limit_)
+            io("limit", *m.limit_);
+    }
+
+    void save_state(const Simulation&, StateWriter& w) const override {
+        w.put("state", state_);
+        carried(StateSave{w}, *this);
+    }
+
+    void load_state(Simulation&, const StateReader& r) override {
+        std::vector<BondState> state;
+        r.get("state", state);
+        r.expect_size("state", state, bonds_.size());
+        state_ = std::move(state);
+        carried(StateLoad{r}, *this);
     }
 
     void report(const Simulation& sim, toml::table& m) override {

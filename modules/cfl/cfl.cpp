@@ -39,6 +39,11 @@ public:
         if (!(cfl_ > 0 && cfl_ <= 1))
             s.fail("cfl", "must be in (0, 1]");
         floor_ratio_ = s.number("dt_floor_ratio", 1e-3);
+        // A fixed step instead of the CFL one (verification, or a deliberately unstable run):
+        // the CFL limits are still computed, reported and checked against the floor.
+        dt_fixed_ = s.number("dt_fixed", 0.0);
+        if (!(dt_fixed_ >= 0) || !std::isfinite(dt_fixed_))
+            s.fail("dt_fixed", "must be >= 0 (s; 0: the CFL step)");
         sim.set_param("cfl", cfl_); // other modules' initial_dt() scale their limits by it
         h_ = sim.param("h");
         c0_ = sim.param("c0");
@@ -47,6 +52,8 @@ public:
     }
 
     double initial_dt(const Simulation&) const override {
+        if (dt_fixed_ > 0)
+            return dt_fixed_;
         double dt = h_ / c0_;
         if (g_ > 0)
             dt = std::min(dt, std::sqrt(h_ / g_));
@@ -71,6 +78,18 @@ public:
                 terms_.push_back({term, &lim});
             }
         bound_.assign(terms_.size(), 0);
+    }
+
+    void save_state(const Simulation&, StateWriter& w) const override {
+        w.put("min_dt", min_dt_);
+        w.put("bound", bound_);
+    }
+    void load_state(Simulation&, const StateReader& r) override {
+        r.get("min_dt", min_dt_);
+        std::vector<std::int64_t> bound;
+        r.get("bound", bound);
+        r.expect_size("bound", bound, bound_.size());
+        bound_ = std::move(bound);
     }
 
     void report(const Simulation&, toml::table& m) override {
@@ -123,22 +142,23 @@ private:
         ++bound_[term];
         double& next = sim_->global("dt_next");
         const double dt = cfl_ * raw;
-        next = std::min(next, dt);
+        next = dt_fixed_ > 0 ? dt_fixed_ : std::min(next, dt);
         min_dt_ = std::min(min_dt_, dt);
         if (dt < floor_ratio_ * sim_->global("dt_initial")) {
             static const char* kOwn[] = {"force term sqrt(h/|a|)",
                                          "viscous-acoustic term h/(c0 + max|mu|)"};
-            throw Error(
+            throw ParticleError(
                 "unstable run: time step " + std::to_string(dt) + " s fell below the floor " +
-                std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
-                " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
-                (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
-                " of particle id " + std::to_string(id) + " (find it by id in the last snapshot)");
+                    std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
+                    " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
+                    (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
+                    " of particle id " + std::to_string(id),
+                id);
         }
     }
 
     Simulation* sim_ = nullptr;
-    double cfl_ = 0.2, floor_ratio_ = 1e-3, h_ = 1, c0_ = 1, g_ = 0;
+    double cfl_ = 0.2, floor_ratio_ = 1e-3, h_ = 1, c0_ = 1, g_ = 0, dt_fixed_ = 0;
     double min_dt_ = kInf;
     std::vector<std::pair<std::string, const DtLimit*>> terms_; ///< own two first
     std::vector<std::int64_t> bound_;                           ///< per term

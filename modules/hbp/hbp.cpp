@@ -201,6 +201,24 @@ public:
         return nu > 0 ? cfl * 0.125 * h_ * h_ / nu : Module::initial_dt(sim);
     }
 
+    /// What the module carries between steps (checkpoints): the stress form's stresses, the
+    /// counters and maxima run.json reports.
+    template <class IO, class Self> static void carried(IO io, Self& m) {
+        if (!m.active_)
+            return;
+        io("stress", m.stress_);
+        io("fluid_evals", m.fluid_evals_);
+        io("capped_evals", m.capped_evals_);
+        io("capped_steps", m.capped_steps_);
+        io("max_eta", m.max_eta_);
+        if (m.limit_)
+            io("limit", *m.limit_);
+    }
+    void save_state(const Simulation&, StateWriter& w) const override {
+        carried(StateSave{w}, *this);
+    }
+    void load_state(Simulation&, const StateReader& r) override { carried(StateLoad{r}, *this); }
+
     void report(const Simulation&, toml::table& m) override {
         if (!active_)
             return;

@@ -116,7 +116,7 @@ public:
                         cols.push_back(p.name + c);
                     }
             }
-            csv_ = CsvWriter(sim.out_dir() / "probes.csv", cols);
+            csv_ = CsvWriter(sim.out_dir() / "probes.csv", cols, 9, sim.resumed_at());
         }
         const auto& st = sim.store();
         const auto pos = st.positions();
@@ -212,6 +212,21 @@ public:
                 p.max_value = std::max(p.max_value, v);
         }
         csv_.row(row);
+    }
+
+    void save_state(const Simulation&, StateWriter& w) const override {
+        std::vector<double> maxima;
+        for (const auto& p : probes_)
+            maxima.push_back(p.max_value);
+        w.put("max_values", maxima);
+    }
+
+    void load_state(Simulation&, const StateReader& r) override {
+        std::vector<double> maxima;
+        r.get("max_values", maxima);
+        r.expect_size("max_values", maxima, probes_.size());
+        for (std::size_t i = 0; i < probes_.size(); ++i)
+            probes_[i].max_value = maxima[i];
     }
 
     void report(const Simulation&, toml::table& m) override {

@@ -223,6 +223,11 @@ public:
                 max_speed_ = std::max(max_speed_, static_cast<double>(v[i].norm()));
     }
 
+    void save_state(const Simulation&, StateWriter& w) const override {
+        w.put("max_speed", max_speed_);
+    }
+    void load_state(Simulation&, const StateReader& r) override { r.get("max_speed", max_speed_); }
+
     void report(const Simulation& sim, toml::table& m) override {
         m.insert("max_fluid_speed", max_speed_);
         const std::size_t now = sim.store().count(Kind::fluid);

@@ -1,14 +1,51 @@
 // Symplectic predictor/corrector (PHYSICS.md §6, DualSPHysics form) for fluid particles, and
 // density integration for every particle that carries a continuity rate (boundary, block).
-// Fluid particles whose density leaves [rho_min, rho_max] or that leave the domain are excluded.
+// Fluid particles whose density leaves [rho_min, rho_max] or that leave the domain are excluded;
+// each one is logged (the first in full) and listed in excluded.h5.
+#include "core/log.hpp"
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 #include "sph/fields.hpp"
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <cmath>
 
 namespace sabo {
 namespace {
+
+/// Why a particle was excluded (excluded.h5 `reason`).
+enum class Why : std::uint8_t {
+    density_low = 1,
+    density_high = 2,
+    left_domain = 3,
+    non_finite = 4
+};
+const char* why_name(Why w) {
+    switch (w) {
+    case Why::density_low:
+        return "density below sph.rho_min_ratio * rho0";
+    case Why::density_high:
+        return "density above sph.rho_max_ratio * rho0";
+    case Why::left_domain:
+        return "left the domain";
+    default:
+        return "non-finite density or position";
+    }
+}
+
+/// One excluded particle, as it was when it was excluded.
+struct Exclusion {
+    double time = 0;
+    std::int64_t step = 0;
+    Vec3d x = Vec3d::Zero();
+    Vec3f v = Vec3f::Zero();
+    float rho = 0;
+    ParticleId id = 0;
+    std::uint8_t kind = 0;
+    Why why = Why::non_finite;
+};
 
 class SymplecticModule final : public Module {
 public:
@@ -52,6 +89,7 @@ public:
         d.node("exclude", stage::kPost)
             .reads(field_res("position"))
             .reads(field_res("rho"))
+            .reads(field_res("velocity"))
             .writes(field_res("kind"))
             .body = [this](NodeContext& c) { exclude(c); };
     }
@@ -112,18 +150,118 @@ private:
     void exclude(NodeContext& c) {
         auto pos = c.read<Vec3d>(pos_);
         auto rho = c.read<float>(rho_);
+        auto vel = c.read<Vec3f>(vel_);
         auto kind = c.write<std::uint8_t>(kind_);
+        // id is never written during a step (engine-owned, set at creation).
+        const auto id = std::as_const(c.store()).get<ParticleId>(c.store().id_field());
         const Domain& dom = sim_->domain();
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, pos.size(), 4096), [&](const auto& r) {
-            for (std::size_t i = r.begin(); i < r.end(); ++i)
-                if (kind[i] == static_cast<std::uint8_t>(Kind::fluid) &&
-                    (!(rho[i] >= rho_min_ && rho[i] <= rho_max_) || !dom.inside(pos[i])))
+        const StepInfo& step = c.step();
+        // The excluded ones in index order (the join keeps the left range first), so the list
+        // is the same for any thread count; empty (no allocation) in almost every half-step.
+        using List = std::vector<Exclusion>;
+        List found = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, pos.size(), 4096), List{},
+            [&](const tbb::blocked_range<std::size_t>& r, List l) {
+                for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                    if (kind[i] != static_cast<std::uint8_t>(Kind::fluid))
+                        continue;
+                    const bool finite = std::isfinite(rho[i]) && pos[i].allFinite();
+                    Why why{};
+                    if (!finite)
+                        why = Why::non_finite;
+                    else if (rho[i] < rho_min_)
+                        why = Why::density_low;
+                    else if (rho[i] > rho_max_)
+                        why = Why::density_high;
+                    else if (!dom.inside(pos[i]))
+                        why = Why::left_domain;
+                    else
+                        continue;
+                    l.push_back(
+                        {step.time, step.step, pos[i], vel[i], rho[i], id[i], kind[i], why});
                     kind[i] = static_cast<std::uint8_t>(Kind::excluded);
-        });
+                }
+                return l;
+            },
+            [](List a, const List& b) {
+                a.insert(a.end(), b.begin(), b.end());
+                return a;
+            });
+        if (found.empty())
+            return;
+        if (excluded_.empty()) {
+            const Exclusion& e = found.front();
+            log::warn("step {}, t = {:.6g} s: fluid particle id {} at ({:.6g}, {:.6g}, {:.6g}) "
+                      "excluded: {} (density {:.6g}, speed {:.4g} m/s); excluded.h5 lists every "
+                      "excluded particle",
+                      e.step, e.time, e.id, e.x[0], e.x[1], e.x[2], why_name(e.why), e.rho,
+                      e.v.norm());
+        }
+        excluded_.insert(excluded_.end(), found.begin(), found.end());
     }
 
+    /// excluded.h5: one row per excluded particle (id, kind, reason 1 density low, 2 density
+    /// high, 3 left the domain, 4 non-finite; time and step; position, velocity, density).
+    void write_excluded(const Simulation& sim) {
+        if (!sim.writes_output() || excluded_.size() == written_)
+            return;
+        const std::size_t n = excluded_.size();
+        std::vector<SnapshotArray> arrays;
+        auto column = [&](const char* name, FieldType type, std::size_t comps, auto value) {
+            using T = decltype(value(excluded_[0], 0));
+            SnapshotArray a{name, type, n, comps, std::vector<std::byte>(n * comps * sizeof(T))};
+            auto* p = reinterpret_cast<T*>(a.data.data());
+            for (std::size_t r = 0; r < n; ++r)
+                for (std::size_t k = 0; k < comps; ++k)
+                    p[r * comps + k] = value(excluded_[r], int(k));
+            arrays.push_back(std::move(a));
+        };
+        column("id", FieldType::u64, 1,
+               [](const Exclusion& e, int) { return std::uint64_t(e.id); });
+        column("kind", FieldType::u8, 1, [](const Exclusion& e, int) { return e.kind; });
+        column("reason", FieldType::u8, 1,
+               [](const Exclusion& e, int) { return static_cast<std::uint8_t>(e.why); });
+        column("time", FieldType::f64, 1, [](const Exclusion& e, int) { return e.time; });
+        column("step", FieldType::u64, 1,
+               [](const Exclusion& e, int) { return std::uint64_t(e.step); });
+        column("position", FieldType::f64, 3, [](const Exclusion& e, int k) { return e.x[k]; });
+        column("velocity", FieldType::f64, 3,
+               [](const Exclusion& e, int k) { return double(e.v[k]); });
+        column("density", FieldType::f32, 1, [](const Exclusion& e, int) { return e.rho; });
+        write_h5_arrays(sim.out_dir() / "excluded.h5", sim.time(), arrays);
+        written_ = n;
+    }
+
+public:
+    void sample(Simulation& sim) override { write_excluded(sim); }
+
+    void report(const Simulation& sim, toml::table& m) override {
+        write_excluded(sim);
+        toml::table by;
+        for (Why w : {Why::density_low, Why::density_high, Why::left_domain, Why::non_finite}) {
+            std::int64_t k = 0;
+            for (const auto& e : excluded_)
+                k += e.why == w;
+            by.insert(why_name(w), k);
+        }
+        m.insert("excluded", toml::table{{"count", std::int64_t(excluded_.size())},
+                                         {"by_reason", std::move(by)}});
+    }
+
+    void save_state(const Simulation&, StateWriter& w) const override {
+        w.put("excluded", excluded_);
+        w.put("written", written_);
+    }
+    void load_state(Simulation&, const StateReader& r) override {
+        r.get("excluded", excluded_);
+        r.get("written", written_);
+    }
+
+private:
     Simulation* sim_ = nullptr;
     float rho_min_ = 0, rho_max_ = 0;
+    std::vector<Exclusion> excluded_;
+    std::size_t written_ = 0; ///< rows of excluded_ in excluded.h5
     FieldId vel_ = 0, rho_ = 0, accel_ = 0, drho_ = 0, vel_n_ = 0, rho_n_ = 0, pos_ = 0, kind_ = 0;
 };
 
