@@ -16,6 +16,20 @@ using ParticleId = std::uint32_t;
 /// Particle kinds. The engine stores them; physics modules decide what each kind means.
 enum class Kind : std::uint8_t { fluid = 0, boundary = 1, block = 2, excluded = 255 };
 
+/// "fluid", "boundary", "block" or "excluded" (run.json keys, diagnostics).
+constexpr const char* kind_name(Kind k) {
+    switch (k) {
+    case Kind::fluid:
+        return "fluid";
+    case Kind::boundary:
+        return "boundary";
+    case Kind::block:
+        return "block";
+    default:
+        return "excluded";
+    }
+}
+
 /// Bit mask over kinds, used by field declarations and kernels.
 using KindMask = std::uint32_t;
 constexpr KindMask kind_bit(Kind k) {

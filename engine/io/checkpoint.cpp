@@ -108,7 +108,7 @@ void write_checkpoint(const std::filesystem::path& path, const CheckpointData& d
                      tmp + ": cannot create group fields");
             for (const auto& f : data.fields) {
                 const auto [scalar, comps] = stored_as(f.type);
-                h5::write_dataset(g, f.name, scalar, f.rows, comps, f.bytes.data(), tmp);
+                h5::write_dataset(g, f.name, scalar, f.rows, comps, f.data, tmp);
             }
         }
         h5::Id st(H5Gcreate2(file, "state", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,

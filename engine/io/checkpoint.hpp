@@ -112,8 +112,16 @@ struct FieldImage {
     std::vector<std::byte> bytes;
 };
 
+/// A field to write: its values stay where they are (no copy of the store for a checkpoint).
+struct FieldView {
+    std::string name;
+    FieldType type = FieldType::f32;
+    std::size_t rows = 0;
+    const std::byte* data = nullptr;
+};
+
 struct CheckpointData {
-    std::vector<FieldImage> fields;
+    std::vector<FieldView> fields;
     std::map<std::string, StateWriter> state; ///< owner -> items
     double time = 0;                          ///< also the file's root attribute `time`
 };

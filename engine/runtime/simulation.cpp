@@ -271,13 +271,12 @@ void Simulation::resort() {
 std::string Simulation::describe_particle(std::size_t i) const {
     if (i >= store_.size())
         return "particle (none)";
-    static const char* kKinds[] = {"fluid", "boundary", "block"};
-    const std::uint8_t k = store_.kinds()[i];
+    const auto k = static_cast<Kind>(store_.kinds()[i]);
     const Vec3d x = store_.positions()[i];
     char b[200];
     std::snprintf(b, sizeof b, "particle id %llu (%s) at (%.6g, %.6g, %.6g)",
                   static_cast<unsigned long long>(store_.get<ParticleId>(store_.id_field())[i]),
-                  k < 3 ? kKinds[k] : "excluded", x[0], x[1], x[2]);
+                  kind_name(k), x[0], x[1], x[2]);
     return b;
 }
 
@@ -545,15 +544,13 @@ toml::table Simulation::summary(const std::string& status, const std::string& re
     t.insert("threads", tbb::this_task_arena::max_concurrency());
     t.insert("executor", options_.executor);
     toml::table parts, initial;
-    const char* names[] = {"fluid", "boundary", "block"};
     std::size_t total = 0;
     for (Kind k : {Kind::fluid, Kind::boundary, Kind::block}) {
         const std::size_t c = store_.count(k);
         total += c;
-        parts.insert(names[static_cast<int>(k)], static_cast<std::int64_t>(c));
-        initial.insert(
-            names[static_cast<int>(k)],
-            static_cast<std::int64_t>(initial_counts_.count(k) ? initial_counts_.at(k) : 0));
+        parts.insert(kind_name(k), static_cast<std::int64_t>(c));
+        initial.insert(kind_name(k), static_cast<std::int64_t>(
+                                         initial_counts_.count(k) ? initial_counts_.at(k) : 0));
     }
     parts.insert("total", static_cast<std::int64_t>(total));
     t.insert("particles", std::move(parts));
@@ -685,9 +682,7 @@ void Simulation::write_checkpoint() {
         const Field& fld = store_.field(f);
         if (!fld.stored())
             continue;
-        FieldImage img{fld.name(), fld.spec().type, fld.size(), {}};
-        img.bytes.assign(fld.raw(), fld.raw() + fld.size() * fld.element_size());
-        data.fields.push_back(std::move(img));
+        data.fields.push_back({fld.name(), fld.spec().type, fld.size(), fld.raw()});
     }
     StateWriter& e = data.state["engine"];
     e.put("format", std::string(kCheckpointFormat));

@@ -549,8 +549,6 @@ public:
         io("next_dem_dt", m.next_dem_dt_);
         io("sub_steps", m.sub_steps_);
         io("substeps_run", m.substeps_run_);
-        if (m.limit_)
-            io("limit", *m.limit_);
     }
 
     void save_state(const Simulation&, StateWriter& w) const override {

@@ -266,8 +266,6 @@ public:
         io("torque", m.torque_);
         io("first_logged", m.first_logged_);
         io("written_broken", m.written_broken_);
-        if (m.limit_)
-            io("limit", *m.limit_);
     }
 
     void save_state(const Simulation&, StateWriter& w) const override {

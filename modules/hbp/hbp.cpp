@@ -211,8 +211,6 @@ public:
         io("capped_evals", m.capped_evals_);
         io("capped_steps", m.capped_steps_);
         io("max_eta", m.max_eta_);
-        if (m.limit_)
-            io("limit", *m.limit_);
     }
     void save_state(const Simulation&, StateWriter& w) const override {
         carried(StateSave{w}, *this);
