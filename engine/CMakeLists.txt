@@ -4,8 +4,14 @@ file(GLOB_RECURSE SABO_ENGINE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/neighbor/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/graph/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/module/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/profile/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/runtime/*.cpp)
+# scripts/open_in_paraview.py compiled in: every output folder gets a copy (SnapshotWriter).
+file(READ ${PROJECT_SOURCE_DIR}/scripts/open_in_paraview.py SABO_PARAVIEW_PY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+  ${PROJECT_SOURCE_DIR}/scripts/open_in_paraview.py)
+configure_file(io/paraview_script.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/paraview_script.cpp @ONLY)
 # Shared so that out-of-tree plugins (--plugin lib.so) link against the same engine symbols.
-add_library(sabo_engine SHARED ${SABO_ENGINE_SOURCES})
+add_library(sabo_engine SHARED ${SABO_ENGINE_SOURCES}
+  ${CMAKE_CURRENT_BINARY_DIR}/paraview_script.cpp)
 target_include_directories(sabo_engine PUBLIC ${PROJECT_SOURCE_DIR}/engine)
 target_include_directories(sabo_engine SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(sabo_engine

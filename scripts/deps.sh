@@ -1,9 +1,14 @@
 #!/usr/bin/env bash
-# Installs sabo's build and test dependencies from Debian 12 packages (run as root).
+# Installs sabo's build dependencies from Debian 12 packages (run as root); `deps.sh test` also
+# the readers the tests open the outputs with: ParaView (pvpython), a virtual X server for its
+# rendering, and Chromium for the report.
 set -euo pipefail
 pkgs=(build-essential cmake libtbb-dev libeigen3-dev libhdf5-dev libspdlog-dev libcli11-dev
       doctest-dev libtomlplusplus-dev python3 python3-h5py python3-numpy
       python3-matplotlib)
+if [ "${1:-}" = test ]; then
+  pkgs+=(python3-paraview xvfb xauth chromium fonts-dejavu-core)
+fi
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -2,7 +2,7 @@
 # Set-up command 2: install dependencies, build, and run the whole test suite with ctest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/deps.sh
+bash scripts/deps.sh test
 # The sanitizer build (AddressSanitizer + UndefinedBehaviorSanitizer, -O1) of sabo and the unit
 # tests, in build-sanitize/: ctest runs the unit tests in it and the fuzz test with its sabo.
 # Warnings are not errors there: GCC's flow warnings are unreliable on instrumented code (the

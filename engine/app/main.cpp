@@ -3,15 +3,20 @@
 #include "app/process.hpp"
 #include "app/sweep.hpp"
 #include "core/log.hpp"
+#include "io/output.hpp"
+#include "io/report.hpp"
 #include "runtime/signals.hpp"
 #include "runtime/simulation.hpp"
 
 #include <CLI/CLI.hpp>
+#include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <tbb/global_control.h>
 #include <tbb/info.h>
 #include <tbb/task_arena.h>
 
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -20,6 +25,22 @@
 using namespace sabo;
 
 namespace {
+
+/// "%*" in the log pattern: "warning: " or "error: " before such a line's text, nothing
+/// before an information line, so what needs attention stands out of a long log.
+class LevelTag final : public spdlog::custom_flag_formatter {
+public:
+    void format(const spdlog::details::log_msg& m, const std::tm&,
+                spdlog::memory_buf_t& dest) override {
+        const std::string_view tag = m.level == spdlog::level::warn  ? "warning: "
+                                     : m.level >= spdlog::level::err ? "error: "
+                                                                     : "";
+        dest.append(tag.data(), tag.data() + tag.size());
+    }
+    std::unique_ptr<custom_flag_formatter> clone() const override {
+        return std::make_unique<LevelTag>();
+    }
+};
 
 template <class F> void in_arena(int threads, F&& f) {
     const int n = threads > 0 ? threads : tbb::info::default_concurrency();
@@ -36,6 +57,48 @@ template <class F> void in_arena(int threads, F&& f) {
     });
     if (err)
         std::rethrow_exception(err);
+}
+
+/// "2 h 13 min", "4 min 10 s", "12.5 s".
+std::string duration(double s) {
+    char buf[64];
+    if (s >= 3600)
+        std::snprintf(buf, sizeof buf, "%.0f h %.0f min", std::floor(s / 3600),
+                      std::floor(std::fmod(s, 3600) / 60));
+    else if (s >= 60)
+        std::snprintf(buf, sizeof buf, "%.0f min %.0f s", std::floor(s / 60), std::fmod(s, 60));
+    else
+        std::snprintf(buf, sizeof buf, "%.3g s", s);
+    return buf;
+}
+
+/// `sabo info`'s estimate of the run: up to n steps (at most 10 s of them) without output,
+/// then the steps to the end time at their mean dt and the wall time at their cost per step
+/// (the first step, which sizes the buffers, left out when there are more).
+void print_calibration(Simulation& sim, int n) {
+    const double t0 = sim.time();
+    const auto start = std::chrono::steady_clock::now();
+    std::vector<double> secs;
+    while (int(secs.size()) < n && sim.time() < sim.end_time() &&
+           std::chrono::steady_clock::now() - start < std::chrono::seconds(10))
+        secs.push_back(sim.advance(1));
+    if (secs.empty())
+        return;
+    const double dt = (sim.time() - t0) / double(secs.size());
+    const std::size_t skip = secs.size() > 1 ? 1 : 0;
+    double total = 0;
+    for (std::size_t i = skip; i < secs.size(); ++i)
+        total += secs[i];
+    const double per = total / double(secs.size() - skip);
+    const double steps = sim.end_time() / dt;
+    std::printf("calibration: %zu steps on %d threads, %.3g s a step (%.3g particle-steps/s), "
+                "mean dt %.4g s\n",
+                secs.size(), tbb::this_task_arena::max_concurrency(), per,
+                per > 0 ? double(sim.store().size()) / per : 0.0, dt);
+    std::printf("estimate: about %.0f steps and %s of wall time to t = %g s, %.0f MB peak "
+                "memory (from the first steps: dt shrinks where the flow speeds up, so more "
+                "steps are likely)\n",
+                steps, duration(steps * per).c_str(), sim.end_time(), peak_rss_bytes() / 1e6);
 }
 
 void print_dag(const Dag& d) {
@@ -126,6 +189,13 @@ int main(int argc, char** argv) {
         app.add_subcommand("info", "Particle counts, memory, modules and time-step estimate");
     info->add_option("case", case_file)->required();
     info->add_option("--set", opt.overrides, "Override a case key");
+    int calibrate = 10;
+    info->add_option("--calibrate", calibrate,
+                     "Steps to run (without output, at most 10 s) to estimate the run's steps and "
+                     "wall time; 0: none")
+        ->check(CLI::NonNegativeNumber);
+    info->add_option("--threads", opt.threads, "Worker threads of the calibration (0 = all cores)")
+        ->check(CLI::NonNegativeNumber);
     auto* graph = app.add_subcommand("graph", "Print the derived step DAG");
     graph->add_option("case", case_file)->required();
     graph->add_option("--set", opt.overrides, "Override a case key");
@@ -154,7 +224,11 @@ int main(int argc, char** argv) {
     }
     // Log lines go to stderr, so stdout carries only what a command prints (tables, graphs).
     spdlog::set_default_logger(spdlog::stderr_color_mt("sabo"));
-    spdlog::set_pattern("[%H:%M:%S] %v");
+    {
+        auto f = std::make_unique<spdlog::pattern_formatter>();
+        f->add_flag<LevelTag>('*').set_pattern("[%H:%M:%S] %*%v");
+        spdlog::set_formatter(std::move(f));
+    }
 
     try {
         Registry reg;
@@ -183,8 +257,8 @@ int main(int argc, char** argv) {
             sim.setup();
             if (*run) {
                 interrupted = !sim.run();
-                if (plots)
-                    make_run_plots(sim.out_dir());
+                if (plots && make_run_plots(sim.out_dir()))
+                    write_report(sim.last_summary(), sim.out_dir()); // now with the plots
             } else if (*info) {
                 const auto& st = sim.store();
                 std::printf("case %s (%s)\n", sim.case_name().c_str(), case_file.c_str());
@@ -200,9 +274,11 @@ int main(int argc, char** argv) {
                 const auto& g = sim.grid().dims();
                 std::printf("\ncells: %d x %d x %d of %.4g m\n", g[0], g[1], g[2],
                             sim.grid().cell_size()[0]);
-                const double dt = const_cast<Simulation&>(sim).global("dt_initial");
+                const double dt = sim.global("dt_initial");
                 std::printf("initial dt: %.4g s, about %.0f steps to t = %g s\n", dt,
                             sim.end_time() / dt, sim.end_time());
+                if (calibrate > 0)
+                    print_calibration(sim, calibrate);
             } else {
                 print_dag(sim.dag(Phase::predictor));
                 print_dag(sim.dag(Phase::corrector));

@@ -51,6 +51,13 @@ FieldId ParticleStore::id(const std::string& name) const {
     return it->second;
 }
 
+void ParticleStore::check_room(double count, const std::string& what) const {
+    if (count > double(limit_) - double(n_))
+        throw Error(what + " would make " + std::to_string(static_cast<long long>(count)) +
+                    " particles, more than the case's limit of " + std::to_string(limit_) + " (" +
+                    limit_why_ + "): check sph.dp and the sizes of the fills and structures");
+}
+
 Index ParticleStore::add(Kind kind, const Vec3d& position) {
     if (n_ >= limit_)
         throw Error("the case makes more than " + std::to_string(limit_) + " particles (" +

@@ -57,6 +57,10 @@ public:
         limit_ = n;
         limit_why_ = std::move(why);
     }
+    /// Before making `count` particles (or testing as many lattice points) for `what`: refuses
+    /// a count past the limit, in the words add() uses, so that a check of a shape's lattice
+    /// does not start on billions of points.
+    void check_room(double count, const std::string& what) const;
     /// Bytes per particle of the stored fields.
     std::size_t bytes_per_particle() const;
     /// Drops every field's spare capacity and the sort's scratch (after set-up).

@@ -119,10 +119,10 @@ std::optional<double> AsciiGrid::at(long c, long r) const {
 }
 
 std::optional<AsciiGrid::Patch> AsciiGrid::patch(double x, double y) const {
-    const double u = (x - x0_) / cell_, v = (y - y0_) / cell_;
     // Within half a cell beyond the outer centres: clamped to them.
-    if (u < -0.5 || v < -0.5 || u > double(ncols_) - 0.5 || v > double(nrows_) - 0.5)
+    if (!covers(x, y))
         return std::nullopt;
+    const double u = (x - x0_) / cell_, v = (y - y0_) / cell_;
     const double uc = std::clamp(u, 0.0, double(ncols_ - 1));
     const double vc = std::clamp(v, 0.0, double(nrows_ - 1));
     Patch p;
@@ -139,6 +139,11 @@ std::optional<AsciiGrid::Patch> AsciiGrid::patch(double x, double y) const {
     p.z01 = *c;
     p.z11 = *d;
     return p;
+}
+
+bool AsciiGrid::covers(double x, double y) const {
+    const double u = (x - x0_) / cell_, v = (y - y0_) / cell_;
+    return u >= -0.5 && v >= -0.5 && u <= double(ncols_) - 0.5 && v <= double(nrows_) - 0.5;
 }
 
 std::optional<double> AsciiGrid::elevation(double x, double y) const {

@@ -32,6 +32,9 @@ public:
     /// Bilinear elevation between cell centres, clamped to the outer cell centres within half
     /// a cell of the grid's edge; nullopt outside the grid or next to a NODATA cell.
     std::optional<double> elevation(double x, double y) const;
+    /// Is (x, y) within the grid's extent (the cells' outer edges)? elevation() there is
+    /// nullopt only next to NODATA.
+    bool covers(double x, double y) const;
     /// Its gradient (dz/dx, dz/dy) on the bilinear patch at (x, y) (zero in a clamped margin).
     std::optional<std::pair<double, double>> gradient(double x, double y) const;
     /// Lowest and highest values (NODATA excluded).

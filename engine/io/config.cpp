@@ -1,6 +1,7 @@
 // Case file reading with used-key tracking and messages that name file, line and key.
 #include "io/config.hpp"
 
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 
@@ -25,12 +26,24 @@ std::string type_name(const toml::node& n) {
         return "a date/time";
     }
 }
+std::string format(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
+}
 std::optional<double> as_number(const toml::node& n) {
     if (auto v = n.as_floating_point())
         return v->get();
     if (auto v = n.as_integer())
         return static_cast<double>(v->get());
     return std::nullopt;
+}
+/// "> 0 (m), got -1": what a value outside range is told.
+std::string out_of_range(const Range& range, double v) {
+    std::string msg = std::isfinite(v) ? range.describe() : "finite";
+    if (!range.hint.empty())
+        msg += " (" + range.hint + ")";
+    return msg + ", got " + format(v);
 }
 } // namespace
 
@@ -180,13 +193,38 @@ T Section::scalar(const std::string& key, const std::optional<T>& def, Convert c
     fail(key, std::string("must be ") + expected + ", got " + type_name(*n));
 }
 
-double Section::number(const std::string& key, std::optional<double> def) const {
-    return scalar<double>(key, def, as_number, "a number");
+std::string Range::describe() const {
+    const bool has_lo = std::isfinite(lo), has_hi = std::isfinite(hi);
+    if (has_lo && has_hi)
+        return std::string("in ") + (lo_open ? "(" : "[") + format(lo) + ", " + format(hi) +
+               (hi_open ? ")" : "]");
+    if (has_lo)
+        return (lo_open ? "> " : ">= ") + format(lo);
+    if (has_hi)
+        return (hi_open ? "< " : "<= ") + format(hi);
+    return "finite";
 }
 
-std::int64_t Section::integer(const std::string& key, std::optional<std::int64_t> def) const {
-    return scalar<std::int64_t>(
+void Section::check(const std::string& key, const Range& range, double v) const {
+    if (!range.contains(v))
+        fail(key, "must be " + out_of_range(range, v));
+}
+
+double Section::number(const std::string& key, const Range& range,
+                       std::optional<double> def) const {
+    const double v = scalar<double>(key, def, as_number, "a number");
+    if (has(key))
+        check(key, range, v);
+    return v;
+}
+
+std::int64_t Section::integer(const std::string& key, const Range& range,
+                              std::optional<std::int64_t> def) const {
+    const std::int64_t v = scalar<std::int64_t>(
         key, def, [](const toml::node& n) { return n.value_exact<std::int64_t>(); }, "an integer");
+    if (has(key))
+        check(key, range, static_cast<double>(v));
+    return v;
 }
 
 bool Section::boolean(const std::string& key, std::optional<bool> def) const {
@@ -211,7 +249,7 @@ std::string Section::choice(const std::string& key, const std::vector<std::strin
     fail(key, "is '" + v + "', expected one of: " + list);
 }
 
-Vec3d Section::vec3(const std::string& key, std::optional<Vec3d> def) const {
+Vec3d Section::vec3(const std::string& key, std::optional<Vec3d> def, const Range& range) const {
     const toml::node* n = node(key);
     if (!n) {
         if (def)
@@ -226,6 +264,8 @@ Vec3d Section::vec3(const std::string& key, std::optional<Vec3d> def) const {
         auto x = as_number(*a->get(i));
         if (!x)
             fail(key, "must be an array of 3 numbers");
+        if (!range.contains(*x))
+            fail(key, "must have every component " + out_of_range(range, *x));
         v[i] = *x;
     }
     return v;
@@ -264,6 +304,16 @@ std::vector<std::string> Section::strings(const std::string& key,
         out.push_back(s->get());
     }
     return out;
+}
+
+std::filesystem::path Section::file(const std::string& key) const {
+    const auto path = cfg_->dir() / string(key);
+    if (!std::filesystem::exists(path)) {
+        std::string msg = path.string(); // (built in steps: GCC 12's -Wrestrict misfires)
+        msg += " does not exist";
+        fail(key, msg);
+    }
+    return path;
 }
 
 Section Section::table(const std::string& key) const {

@@ -7,7 +7,9 @@
 #include <toml++/toml.h>
 
 #include <array>
+#include <cmath>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <set>
 #include <string>
@@ -16,6 +18,45 @@
 namespace sabo {
 
 class Config;
+
+/// The values a case number may take. Every number and integer key states one, so a key cannot
+/// be read without its range: `Range::gt(0)` is > 0, `Range::ge(0).le(1)` is [0, 1],
+/// `Range::any()` any value. NaN and infinity are never accepted. `hint` says what the key is
+/// (units, meaning) in the message of a value outside the range.
+struct Range {
+    double lo = -std::numeric_limits<double>::infinity();
+    double hi = std::numeric_limits<double>::infinity();
+    bool lo_open = false, hi_open = false;
+    std::string hint;
+
+    static Range any() { return {}; }
+    static Range gt(double v) { return Range{}.above(v); }
+    static Range ge(double v) { return Range{}.from(v); }
+    Range above(double v) const { return bound(true, v, true); }
+    Range from(double v) const { return bound(true, v, false); }
+    Range lt(double v) const { return bound(false, v, true); }
+    Range le(double v) const { return bound(false, v, false); }
+    Range because(std::string h) const {
+        Range r = *this;
+        r.hint = std::move(h);
+        return r;
+    }
+
+    bool contains(double v) const {
+        return std::isfinite(v) && (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+    }
+    /// "> 0", ">= 0", "<= 1", "in [0, 1)", "finite".
+    std::string describe() const;
+
+private:
+    /// This range with its lower (or upper) bound set to v, open or closed.
+    Range bound(bool lower, double v, bool open) const {
+        Range r = *this;
+        (lower ? r.lo : r.hi) = v;
+        (lower ? r.lo_open : r.hi_open) = open;
+        return r;
+    }
+};
 
 /// A view of one table of the case file at a dotted path. Every key read is marked used.
 class Section {
@@ -27,16 +68,23 @@ public:
     bool has(const std::string& key) const { return t_ && t_->contains(key); }
     bool exists() const { return t_ != nullptr; }
 
-    double number(const std::string& key, std::optional<double> def = {}) const;
-    std::int64_t integer(const std::string& key, std::optional<std::int64_t> def = {}) const;
+    /// A number (an integer is taken too) in `range`; a given value outside it fails naming
+    /// the key, the range and the value. A default is not checked.
+    double number(const std::string& key, const Range& range, std::optional<double> def = {}) const;
+    std::int64_t integer(const std::string& key, const Range& range,
+                         std::optional<std::int64_t> def = {}) const;
     bool boolean(const std::string& key, std::optional<bool> def = {}) const;
     std::string string(const std::string& key, std::optional<std::string> def = {}) const;
     /// A string that must be one of `choices`.
     std::string choice(const std::string& key, const std::vector<std::string>& choices,
                        std::optional<std::string> def = {}) const;
-    Vec3d vec3(const std::string& key, std::optional<Vec3d> def = {}) const;
+    /// An array of 3 finite numbers, each in `range` (any by default).
+    Vec3d vec3(const std::string& key, std::optional<Vec3d> def = {},
+               const Range& range = Range::any()) const;
     std::array<bool, 3> bool3(const std::string& key, std::array<bool, 3> def) const;
     std::vector<std::string> strings(const std::string& key, std::vector<std::string> def) const;
+    /// A file named relative to the case file's folder; one that does not exist fails.
+    std::filesystem::path file(const std::string& key) const;
     /// Sub-table; an absent one gives an empty Section. Marks it used.
     Section table(const std::string& key) const;
     /// Array of tables ([[key]]); absent gives none.
@@ -53,6 +101,8 @@ public:
 
 private:
     const toml::node* node(const std::string& key) const;
+    /// Fails naming the key when v is outside range.
+    void check(const std::string& key, const Range& range, double v) const;
     /// Looks up key, applies the default, converts or fails naming what was expected.
     template <class T, class Convert>
     T scalar(const std::string& key, const std::optional<T>& def, Convert convert,

@@ -51,6 +51,14 @@ std::string to_json(const toml::table& t) {
 }
 
 std::size_t peak_rss_bytes() {
+    // VmHWM: the high-water mark of this program's own memory. getrusage()'s ru_maxrss is kept
+    // across exec, so it would report the peak of the process that started sabo (a Python
+    // test driver: 47 MB) when that is larger.
+    std::ifstream status("/proc/self/status");
+    std::string line;
+    while (std::getline(status, line))
+        if (line.rfind("VmHWM:", 0) == 0)
+            return static_cast<std::size_t>(std::stoull(line.substr(6))) * 1024; // "... kB"
     rusage u{};
     getrusage(RUSAGE_SELF, &u);
     return static_cast<std::size_t>(u.ru_maxrss) * 1024;
@@ -192,7 +200,11 @@ void write_attribute(hid_t loc, const std::string& name, double v, const std::st
 }
 } // namespace h5
 
+extern const char* const kParaviewScript; // scripts/open_in_paraview.py, compiled in
+
 SnapshotWriter::SnapshotWriter(std::filesystem::path dir) : dir_(std::move(dir)) {
+    // The viewer of these snapshots, beside them: `pvpython open_in_paraview.py`.
+    write_file_atomic(dir_ / "open_in_paraview.py", kParaviewScript);
     thread_ = std::thread([this] { loop(); });
 }
 
@@ -314,7 +326,7 @@ void SnapshotWriter::write_xdmf() {
          "  <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
     for (const auto& w : written_) {
         char t[40];
-        std::snprintf(t, sizeof t, "%.9g", w.time);
+        std::snprintf(t, sizeof t, "%.17g", w.time); // the .h5 attribute exactly
         o << "   <Grid Name=\"" << w.file << "\" GridType=\"Uniform\">\n"
           << "    <Time Value=\"" << t << "\"/>\n"
           << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << w.rows

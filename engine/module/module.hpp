@@ -63,6 +63,13 @@ public:
 
     /// Reads the module's case keys (sections it owns) and publishes parameters others need.
     virtual void configure(Simulation&, Section /*root*/) {}
+    /// After every module's configure() and declare(), before any particle exists (the
+    /// store's particle limit is set: ParticleStore::check_room): checks the case's shapes
+    /// against the domain and against what other modules share of theirs (a fill in a wall, a
+    /// structure through another, a terrain with holes). Throws for what set-up cannot make
+    /// sense of; logs what set-up will trim. `sabo info` shows both without making a particle
+    /// of a case that fails them.
+    virtual void check_geometry(Simulation&) {}
     /// Declares fields and nodes. Also called without a case by `sabo modules`.
     virtual void declare(Declarations&) {}
     /// Creates particles (fills, walls, structures).
@@ -94,7 +101,8 @@ public:
 /// Plugin ABI: bump when Module, Declarations, NodeSpec or ParticleStore change layout, or the
 /// shared objects modules publish (BlockSystem, WallGeometry). 4: WrenchSource sub-cycle hooks.
 /// 5: FieldSpec::on_demand, Field::stored(), 32-bit particle ids (ParticleId), save_state and
-/// load_state.
-constexpr int kPluginAbi = 5;
+/// load_state. 6: check_geometry, Section::number/integer take a Range, WallGeometry::walls,
+/// Structure::mesh and line, ParticleStore::check_room.
+constexpr int kPluginAbi = 6;
 
 } // namespace sabo

@@ -3,6 +3,7 @@
 
 #include "core/log.hpp"
 #include "io/checkpoint.hpp"
+#include "io/report.hpp"
 #include "runtime/signals.hpp"
 
 #include <tbb/parallel_for.h>
@@ -73,9 +74,7 @@ void Simulation::read_engine_keys(Section root) {
     if (stem.empty() || stem == ".")
         stem = std::filesystem::path(config_.file()).stem().string();
     case_name_ = c.string("name", stem);
-    end_time_ = c.number("end_time");
-    if (!(end_time_ > 0) || !std::isfinite(end_time_))
-        c.fail("end_time", "must be finite and > 0");
+    end_time_ = c.number("end_time", Range::gt(0).because("s"));
     // --end-time before the defaults that derive from it; 0 (set-up and the t = 0 outputs
     // only) keeps the case's for them.
     if (options_.end_time) {
@@ -84,32 +83,22 @@ void Simulation::read_engine_keys(Section root) {
         if (*options_.end_time > 0)
             end_time_ = *options_.end_time;
     }
-    output_interval_ = c.number("output_interval", end_time_ / 20);
-    if (!(output_interval_ > 0) || !std::isfinite(output_interval_))
-        c.fail("output_interval", "must be finite and > 0");
-    sample_interval_ = c.number("sample_interval", std::min(output_interval_, end_time_ / 100));
-    if (!(sample_interval_ > 0) || !std::isfinite(sample_interval_))
-        c.fail("sample_interval", "must be finite and > 0");
+    output_interval_ = c.number("output_interval", Range::gt(0).because("s"), end_time_ / 20);
+    sample_interval_ = c.number("sample_interval", Range::gt(0).because("s"),
+                                std::min(output_interval_, end_time_ / 100));
     if (options_.end_time && *options_.end_time == 0)
         end_time_ = 0;
     // Checkpoints: every checkpoint_interval of simulated time (0: none) and every
     // checkpoint_wall_interval of wall time (default 30 min; 0: none), and always when the
     // run stops (end, --steps, SIGINT/SIGTERM).
-    checkpoint_interval_ = c.number("checkpoint_interval", 0.0);
-    if (!(checkpoint_interval_ >= 0) || !std::isfinite(checkpoint_interval_))
-        c.fail("checkpoint_interval", "must be >= 0 (simulated seconds; 0 for none)");
-    checkpoint_wall_interval_ = c.number("checkpoint_wall_interval", 1800.0);
-    if (!(checkpoint_wall_interval_ >= 0) || !std::isfinite(checkpoint_wall_interval_))
-        c.fail("checkpoint_wall_interval", "must be >= 0 (wall seconds; 0 for none)");
-    sort_interval_ = c.integer("sort_interval", 10);
-    max_particles_ = c.number("max_particles", 0.0);
-    if (!(max_particles_ >= 0) || !std::isfinite(max_particles_))
-        c.fail("max_particles", "must be >= 0 (0: as many as fit in memory)");
-    max_excluded_fraction_ = c.number("max_excluded_fraction", 0.1);
-    if (!(max_excluded_fraction_ >= 0 && max_excluded_fraction_ <= 1))
-        c.fail("max_excluded_fraction", "must be in [0, 1]");
-    if (sort_interval_ < 1)
-        c.fail("sort_interval", "must be >= 1");
+    checkpoint_interval_ =
+        c.number("checkpoint_interval", Range::ge(0).because("simulated seconds; 0 for none"), 0.0);
+    checkpoint_wall_interval_ = c.number("checkpoint_wall_interval",
+                                         Range::ge(0).because("wall seconds; 0 for none"), 1800.0);
+    sort_interval_ = c.integer("sort_interval", Range::ge(1).because("steps"), 10);
+    max_particles_ =
+        c.number("max_particles", Range::ge(0).because("0: as many as fit in memory"), 0.0);
+    max_excluded_fraction_ = c.number("max_excluded_fraction", Range::ge(0).le(1), 0.1);
     const auto names = c.strings("modules", kDefaultModules);
 
     Section d = root.table("domain");
@@ -202,6 +191,10 @@ void Simulation::setup() {
                           per, mem / 1e9);
         store_.set_limit(static_cast<std::size_t>(max_particles_ > 0 ? max_particles_ : fit), why);
     }
+    // Before any particle, with the particle limit known (a check refuses a lattice past it
+    // before it samples one) and the cell grid refused if absurd.
+    for (auto& m : modules_)
+        m->check_geometry(*this);
     for (auto& m : modules_)
         m->create_particles(*this);
     for (auto& m : modules_)
@@ -575,7 +568,9 @@ toml::table Simulation::summary(const std::string& status, const std::string& re
 void Simulation::write_run_json(const std::string& status, const std::string& reason) {
     if (!options_.write_output)
         return;
-    write_file_atomic(out_dir_ / "run.json", to_json(summary(status, reason)));
+    last_summary_ = summary(status, reason);
+    write_file_atomic(out_dir_ / "run.json", to_json(last_summary_));
+    write_report(last_summary_, out_dir_);
 }
 
 namespace {

@@ -110,6 +110,8 @@ public:
     double advance(std::int64_t n);
     /// run.json content so far.
     toml::table summary(const std::string& status, const std::string& reason) const;
+    /// The run.json last written (report.html is drawn from it again after the plots).
+    const toml::table& last_summary() const { return last_summary_; }
 
 private:
     void read_engine_keys(Section root);
@@ -166,6 +168,7 @@ private:
     std::map<std::string, DtLimit> dt_limits_;
 
     std::string case_name_;
+    toml::table last_summary_; ///< written as run.json last
     std::filesystem::path out_dir_;
     double radius_ = 0;
     double end_time_ = 1;

@@ -8,6 +8,7 @@
 #pragma once
 #include "blocks/contact.hpp"
 #include "blocks/rigid.hpp"
+#include "io/mesh.hpp"
 
 #include <array>
 #include <functional>
@@ -17,10 +18,13 @@
 
 namespace sabo {
 
-/// A [[structure]] entry: a box, optionally split into nx x ny x nz blocks.
+/// A [[structure]] entry: a box, or the inside of a closed mesh (lo, hi its bounds), optionally
+/// split into nx x ny x nz blocks by a grid over the box.
 struct Structure {
     std::string name;
+    std::string line; ///< "case.toml:40": where the case declares it, for messages
     Vec3d lo, hi;
+    std::shared_ptr<const TriMesh> mesh; ///< null for a box
     std::array<long, 3> split{1, 1, 1};
     double density = 2400, E = 1e9, nu = 0.3;
     double restitution = 0.5, floor_restitution = 0.5;

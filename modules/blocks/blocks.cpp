@@ -125,7 +125,7 @@ public:
             LoadSpec l;
             l.structure = k++;
             l.force = t.vec3("load", Vec3d::Zero());
-            l.start = t.number("load_start", 0.0);
+            l.start = t.number("load_start", Range::ge(0).because("s"), 0.0);
             if (l.force != Vec3d::Zero())
                 load_specs_.push_back(l);
         }
@@ -262,6 +262,59 @@ public:
         integrate_node.body = [this](NodeContext& c) { integrate(c); };
     }
 
+    /// Before any particle: each structure has at least one particle per block along every
+    /// axis, no two structures' boxes overlap, and a structure not cut by the walls has no
+    /// particle in wall material (one that is cut keeps some). resolve_overlaps() checks the
+    /// particles themselves afterwards (nothing closer than dp to a wall or another structure).
+    void check_geometry(Simulation& sim) override {
+        const auto& walls = sim.shared<WallGeometry>("walls");
+        const auto& all = sys_->structures;
+        double total = 0; // lattice points of the structures' boxes: an upper bound
+        for (const auto& S : all) {
+            const auto n = lattice(S);
+            total += double(n[0]) * double(n[1]) * double(n[2]);
+        }
+        sim.store().check_room(total, "the structures");
+        for (std::size_t s = 0; s < all.size(); ++s) {
+            const auto& S = all[s];
+            const auto n = lattice(S);
+            for (int a = 0; a < 3; ++a)
+                if (n[a] < S.split[a])
+                    throw Error(fmt::format("{}: structure '{}' is {} particles along {}, fewer "
+                                            "than its split {} (dp = {:.6g})",
+                                            S.line, S.name, n[a], "xyz"[a], S.split[a], dp_));
+            // Boxes only: meshes whose bounds overlap may still be apart (the particle check
+            // after set-up sees them).
+            for (std::size_t o = 0; o < s; ++o)
+                if (!S.mesh && !all[o].mesh && (S.lo.array() < all[o].hi.array()).all() &&
+                    (all[o].lo.array() < S.hi.array()).all())
+                    throw Error(S.line + ": structure '" + S.name + "' overlaps structure '" +
+                                all[o].name + "' (" + all[o].line +
+                                "): their boxes share a volume");
+            std::vector<char> inside;
+            if (S.mesh)
+                inside = S.mesh->sample(S.lo, dp_, n);
+            const auto in = walls.overlap(S.lo, dp_, n, 0.0, 1e9, S.mesh ? &inside : nullptr);
+            if (!S.cut_by_walls && in.fraction > 0)
+                throw Error(fmt::format("{}: structure '{}': {:.1f} % of it lies in wall "
+                                        "material ({}): move it clear, or set cut_by_walls = true "
+                                        "to remove that part",
+                                        S.line, S.name, 100 * in.fraction, join(in.walls)));
+            if (S.cut_by_walls && in.fraction == 1)
+                throw Error(S.line + ": structure '" + S.name +
+                            "' lies entirely in wall material (" + join(in.walls) +
+                            "): cut_by_walls would leave nothing of it");
+        }
+    }
+
+    /// Particles per axis of a structure: floor(L / dp), like a fluid fill.
+    std::array<long, 3> lattice(const Structure& S) const {
+        std::array<long, 3> n;
+        for (int a = 0; a < 3; ++a)
+            n[a] = static_cast<long>(std::floor((S.hi[a] - S.lo[a]) / dp_ + 1e-9));
+        return n;
+    }
+
     void create_particles(Simulation& sim) override {
         auto& st = sim.store();
         std::uint32_t slot = 0;
@@ -269,15 +322,9 @@ public:
             auto& S = sys_->structures[s];
             S.first_body = static_cast<int>(sys_->bodies.size());
             S.bodies = static_cast<int>(S.split[0] * S.split[1] * S.split[2]);
-            std::array<long, 3> n;
-            for (int a = 0; a < 3; ++a)
-                n[a] = static_cast<long>(std::floor((S.hi[a] - S.lo[a]) / dp_ + 1e-9));
-            for (int a = 0; a < 3; ++a)
-                if (n[a] < S.split[a])
-                    throw Error(sim.config().file() + ": structure '" + S.name + "' is " +
-                                std::to_string(n[a]) + " particles along " + "xyz"[a] +
-                                ", fewer than its split " + std::to_string(S.split[a]) +
-                                " (dp = " + std::to_string(dp_) + ")");
+            const auto n = lattice(S);
+            const std::vector<char> in =
+                S.mesh ? S.mesh->sample(S.lo, dp_, n) : std::vector<char>();
             // Blocks in x-fastest order; each block's particles get consecutive slots.
             for (long bk = 0; bk < S.split[2]; ++bk)
                 for (long bj = 0; bj < S.split[1]; ++bj)
@@ -299,6 +346,8 @@ public:
                         for (long k = k0; k < k1; ++k)
                             for (long j = j0; j < j1; ++j)
                                 for (long i = i0; i < i1; ++i) {
+                                    if (S.mesh && !in[std::size_t((k * n[1] + j) * n[0] + i)])
+                                        continue;
                                     const Vec3d x = S.lo + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5);
                                     if (!sim.domain().inside(x))
                                         throw Error(sim.config().file() + ": structure '" + S.name +
@@ -309,6 +358,12 @@ public:
                                         static_cast<std::int32_t>(slot++);
                                 }
                         body.slot_end = slot;
+                        if (body.slot_end == body.slot_begin)
+                            throw Error(fmt::format(
+                                "{}: block ({}, {}, {}) of structure '{}' has no particle: its "
+                                "mesh leaves that cell of the split grid empty (split it "
+                                "coarser)",
+                                S.line, bi, bj, bk, S.name));
                         sys_->bodies.push_back(body);
                     }
         }
@@ -645,8 +700,18 @@ private:
     Structure read_structure(Simulation& sim, Section& t, int k) {
         Structure S;
         S.name = t.string("name", "structure" + std::to_string(k));
-        S.lo = t.vec3("min");
-        S.hi = t.vec3("max");
+        S.line = t.where();
+        if (t.has("mesh")) {
+            // A closed STL / OBJ surface: its inside on the lattice from its bounds' minimum.
+            if (t.has("min") || t.has("max"))
+                t.fail("mesh", "replaces min and max: give one or the other");
+            S.mesh = std::make_shared<const TriMesh>(load_mesh(t, "mesh"));
+            S.lo = S.mesh->lo();
+            S.hi = S.mesh->hi();
+        } else {
+            S.lo = t.vec3("min");
+            S.hi = t.vec3("max");
+        }
         for (int a = 0; a < 3; ++a)
             if (!(S.hi[a] > S.lo[a]))
                 t.fail("max", "must be greater than min on every axis");
@@ -661,27 +726,14 @@ private:
                 t.fail("split", "must be 3 integers >= 1 (blocks along x, y, z)");
             S.split[a] = static_cast<long>(split[a]);
         }
-        S.density = t.number("density");
-        if (!(S.density > 0))
-            t.fail("density", "must be > 0");
-        S.E = t.number("E");
-        if (!(S.E > 0))
-            t.fail("E", "must be > 0 (Pa)");
-        S.nu = t.number("nu");
-        if (!(S.nu >= 0 && S.nu < 0.5))
-            t.fail("nu", "must be in [0, 0.5)");
-        S.restitution = t.number("restitution", 0.5);
-        if (!(S.restitution > 0 && S.restitution <= 1))
-            t.fail("restitution", "must be in (0, 1]");
-        S.floor_restitution = t.number("floor_restitution", S.restitution);
-        if (!(S.floor_restitution > 0 && S.floor_restitution <= 1))
-            t.fail("floor_restitution", "must be in (0, 1]");
-        S.friction = t.number("friction", 0.5);
-        if (!(S.friction >= 0))
-            t.fail("friction", "must be >= 0");
-        S.floor_friction = t.number("floor_friction", S.friction);
-        if (!(S.floor_friction >= 0))
-            t.fail("floor_friction", "must be >= 0");
+        S.density = t.number("density", Range::gt(0).because("kg/m^3"));
+        S.E = t.number("E", Range::gt(0).because("Young's modulus, Pa"));
+        S.nu = t.number("nu", Range::ge(0).lt(0.5).because("Poisson's ratio"));
+        S.restitution = t.number("restitution", Range::gt(0).le(1), 0.5);
+        S.floor_restitution = t.number("floor_restitution", Range::gt(0).le(1), S.restitution);
+        S.friction = t.number("friction", Range::ge(0).because("Coulomb coefficient"), 0.5);
+        S.floor_friction =
+            t.number("floor_friction", Range::ge(0).because("Coulomb coefficient"), S.friction);
         S.velocity = t.vec3("velocity", Vec3d::Zero());
         S.angular_velocity = t.vec3("angular_velocity", Vec3d::Zero());
         S.cut_by_walls = t.boolean("cut_by_walls", false);
@@ -715,9 +767,7 @@ private:
         }
         l.force = t.vec3("force", Vec3d::Zero());
         l.rate = t.vec3("rate", Vec3d::Zero());
-        l.start = t.number("start", 0.0);
-        if (!(l.start >= 0))
-            t.fail("start", "must be >= 0 (s)");
+        l.start = t.number("start", Range::ge(0).because("s"), 0.0);
         if (t.has("point"))
             l.point = t.vec3("point");
         if (l.force == Vec3d::Zero() && l.rate == Vec3d::Zero())
@@ -1465,7 +1515,7 @@ private:
                         ? std::string("a wall")
                         : "structure '" + sys_->structures[sys_->bodies[bid[j]].structure].name +
                               "'";
-                throw Error(sim.config().file() + ": structure '" + S.name + "' overlaps " + other +
+                throw Error(S.line + ": structure '" + S.name + "' overlaps " + other +
                             " (particles closer than dp): move it clear" +
                             (kind[j] == kWall ? " or set cut_by_walls = true" : ""));
             });

@@ -74,9 +74,7 @@ public:
         sys_ = &sim.shared<BlockSystem>("blocks");
         dp_ = sim.param("dp");
         Section s = root.table("bonds");
-        p_.alpha = s.number("alpha", 1.0);
-        if (!(p_.alpha >= 0 && p_.alpha <= 1))
-            s.fail("alpha", "must be in [0, 1] (1 intact, lower degraded)");
+        p_.alpha = s.number("alpha", Range::ge(0).le(1).because("1 intact, lower degraded"), 1.0);
         literal_ = s.choice("mode", {"bonded", "literal"}, "bonded") == "literal";
         // The strengths are case inputs to calibrate (PHYSICS.md §5): no defaults, except in
         // mode literal, which makes no bond (the keys are then checked but unused).
@@ -84,29 +82,21 @@ public:
             literal_ ? std::optional<double>(0.0) : std::optional<double>();
         p_.law = s.choice("law", {"hertz", "linear"}, "hertz") == "linear" ? BondLaw::linear
                                                                            : BondLaw::hertz;
-        stiffness_factor_ = s.number("stiffness_factor", 1.0);
-        if (!(stiffness_factor_ > 0))
-            s.fail("stiffness_factor", "must be > 0 (linear law: K_n = stiffness_factor E dp)");
-        p_.shear_ratio = s.number("shear_ratio", 2.0 / 7.0);
-        if (!(p_.shear_ratio > 0))
-            s.fail("shear_ratio", "must be > 0 (tangential / normal bond stiffness)");
-        p_.sigma_t0 = s.number("sigma_t0", required);
-        if (!(p_.sigma_t0 > 0) && !literal_)
-            s.fail("sigma_t0", "must be > 0 (tensile strength of the intact bond, Pa)");
-        p_.c0 = s.number("c0", required);
-        if (!(p_.c0 >= 0))
-            s.fail("c0", "must be >= 0 (cohesion of the intact bond, Pa)");
-        const double phi = s.number("phi_b_deg", 30.0);
-        if (!(phi >= 0 && phi < 90))
-            s.fail("phi_b_deg", "must be in [0, 90) degrees");
+        stiffness_factor_ =
+            s.number("stiffness_factor",
+                     Range::gt(0).because("linear law: K_n = stiffness_factor E dp"), 1.0);
+        p_.shear_ratio = s.number(
+            "shear_ratio", Range::gt(0).because("tangential / normal bond stiffness"), 2.0 / 7.0);
+        p_.sigma_t0 = s.number(
+            "sigma_t0", Range::gt(0).because("tensile strength of the intact bond, Pa"), required);
+        p_.c0 = s.number("c0", Range::ge(0).because("cohesion of the intact bond, Pa"), required);
+        const double phi =
+            s.number("phi_b_deg", Range::ge(0).lt(90).because("friction angle, degrees"), 30.0);
         p_.tan_phi = std::tan(phi * M_PI / 180);
-        p_.u_ult = s.number("u_ult", 0.1 * dp_);
-        if (!(p_.u_ult > 0))
-            s.fail("u_ult", "must be > 0 (plastic slip at which a bond breaks, m)");
+        p_.u_ult = s.number("u_ult", Range::gt(0).because("plastic slip at which a bond breaks, m"),
+                            0.1 * dp_);
         p_.softening = s.boolean("softening", false);
-        p_.beta = s.number("damping", 0.1);
-        if (!(p_.beta >= 0))
-            s.fail("damping", "must be >= 0 (fraction of critical damping)");
+        p_.beta = s.number("damping", Range::ge(0).because("fraction of critical damping"), 0.1);
         p_.area = dp_ * dp_;
         to_foundation_ = s.boolean("to_foundation", false);
         // Which structures are bonded (all by default); blocks has read them (a dependency).

@@ -3,6 +3,7 @@
 #include "boundary/wall_geometry.hpp"
 #include "core/log.hpp"
 #include "io/ascii_grid.hpp"
+#include "io/mesh.hpp"
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 #include "sph/fields.hpp"
@@ -15,11 +16,13 @@ namespace sabo {
 namespace {
 
 struct Shape {
-    enum { tank, box } type;
+    enum { tank, box, mesh } type;
     Vec3d lo, hi;
     int layers;
-    std::array<bool, 6> faces{}; // tank walls x-, x+, y-, y+, z-, z+
-    std::string where;
+    std::array<bool, 6> faces{};            // tank walls x-, x+, y-, y+, z-, z+
+    std::string where;                      ///< its table, "boundary.tank[0]"
+    std::string line;                       ///< "case.toml:12", for messages
+    std::shared_ptr<const TriMesh> surface; ///< a mesh's triangles; lo, hi are its bounds
 };
 
 /// A terrain surface from an ESRI ASCII grid ([[boundary.terrain]]).
@@ -28,6 +31,7 @@ struct Terrain {
     Vec3d shift = Vec3d::Zero(); ///< added to the grid's x, y and elevation
     int layers = 2;
     std::string where;
+    std::string line;
     /// World elevation at (x, y); nullopt outside the grid or next to NODATA.
     std::optional<double> z(double x, double y) const {
         const auto e = grid.elevation(x - shift[0], y - shift[1]);
@@ -47,9 +51,10 @@ public:
 
     void configure(Simulation& sim, Section root) override {
         Section b = root.table("boundary");
-        const int layers = static_cast<int>(b.integer("layers", 2));
-        if (layers < 1)
-            b.fail("layers", "must be >= 1");
+        // Layers of wall particles: at least one; more than 20 only costs particles (the
+        // kernel reaches 2 h = 3.5 dp into a wall at coefh 1).
+        const Range kLayers = Range::ge(1).le(20);
+        const int layers = static_cast<int>(b.integer("layers", kLayers, 2));
         dp_ = sim.param("dp");
         rho0_ = sim.param("rho0");
         periodic_ = sim.domain().periodic;
@@ -59,11 +64,9 @@ public:
             Shape s{Shape::tank,
                     t.vec3("min"),
                     t.vec3("max"),
-                    static_cast<int>(t.integer("layers", layers)),
+                    static_cast<int>(t.integer("layers", kLayers, layers)),
                     {},
                     t.path()};
-            if (s.layers < 1)
-                t.fail("layers", "must be >= 1");
             for (const auto& f : t.strings("walls", {"x-", "x+", "y-", "y+", "z-"})) {
                 auto it = std::find(kFaces.begin(), kFaces.end(), f);
                 if (it == kFaces.end())
@@ -73,29 +76,41 @@ public:
             shapes_.push_back(check(sim, t, s));
         }
         for (auto& t : b.tables("box")) {
-            Shape s{
-                Shape::box, t.vec3("min"), t.vec3("max"), static_cast<int>(t.integer("layers", 0)),
-                {},         t.path()};
-            if (s.layers < 0)
-                t.fail("layers", "must be >= 0 (0 fills the box)");
+            Shape s{Shape::box,
+                    t.vec3("min"),
+                    t.vec3("max"),
+                    static_cast<int>(
+                        t.integer("layers", Range::ge(0).le(20).because("0 fills the box"), 0)),
+                    {},
+                    t.path()};
             shapes_.push_back(check(sim, t, s));
         }
+        for (auto& t : b.tables("mesh")) {
+            auto m = std::make_shared<const TriMesh>(load_mesh(t, "file"));
+            Shape s{Shape::mesh,
+                    m->lo(),
+                    m->hi(),
+                    static_cast<int>(
+                        t.integer("layers", Range::ge(0).le(20).because("0 fills the solid"), 0)),
+                    {},
+                    t.path(),
+                    t.where(),
+                    m};
+            shapes_.push_back(s);
+        }
         for (auto& t : b.tables("terrain")) {
-            const std::string file = t.string("file");
-            const auto path = sim.config().dir() / file;
-            if (!std::filesystem::exists(path)) {
-                std::string msg = path.string(); // (built in steps: GCC 12's -Wrestrict misfires)
-                msg += " does not exist";
-                t.fail("file", msg);
-            }
-            Terrain tr{AsciiGrid::load(path), t.vec3("shift", Vec3d::Zero()),
-                       static_cast<int>(t.integer("layers", layers)), t.path()};
-            if (tr.layers < 1)
-                t.fail("layers", "must be >= 1");
+            Terrain tr{AsciiGrid::load(t.file("file")), t.vec3("shift", Vec3d::Zero()),
+                       static_cast<int>(t.integer("layers", kLayers, layers)), t.path(), t.where()};
             terrains_.push_back(std::move(tr));
         }
-        sim.shared<WallGeometry>("walls").inside.push_back(
-            [this](const Vec3d& x, double c) { return solid(x, c); });
+        // One entry per wall (shapes_ and terrains_ no longer change).
+        auto& walls = sim.shared<WallGeometry>("walls").walls;
+        for (const auto& sh : shapes_)
+            walls.push_back(
+                {sh.where, [this, &sh](const Vec3d& x, double c) { return solid(sh, x, c); }});
+        for (const auto& tr : terrains_)
+            walls.push_back(
+                {tr.where, [this, &tr](const Vec3d& x, double c) { return solid(tr, x, c); }});
     }
 
     void declare(Declarations& d) override {
@@ -127,19 +142,62 @@ public:
             };
     }
 
+    /// Before any particle: every wall particle inside the domain, and where each terrain
+    /// leaves the domain without ground (outside its grid, or on NODATA cells).
+    void check_geometry(Simulation& sim) override {
+        const Domain& d = sim.domain();
+        for (const auto& s : shapes_) {
+            if (s.type == Shape::mesh) {
+                for (int a = 0; a < 3; ++a)
+                    if (!periodic_[a] && (s.lo[a] < d.lo[a] || s.hi[a] > d.hi[a]))
+                        throw Error(fmt::format(
+                            "{}: '{}' reaches beyond the domain on axis {}: the mesh spans "
+                            "{:.6g} to {:.6g} m, the domain {:.6g} to {:.6g} m (check its "
+                            "scale and shift)",
+                            s.line, s.where, "xyz"[a], s.lo[a], s.hi[a], d.lo[a], d.hi[a]));
+                const Vec3d n = (s.hi - s.lo) / dp_;
+                sim.store().check_room((n[0] + 1) * (n[1] + 1) * (n[2] + 1), "'" + s.where + "'");
+                continue;
+            }
+            // The outermost lattice points make_tank and make_box place on each axis. A tank's
+            // point is one outside its inner box: along an axis, the inner range [0, n) holds
+            // points only when another axis has a wall (a floor alone spans no height).
+            const auto n = counts(s, dp_);
+            const bool tank = s.type == Shape::tank;
+            for (int a = 0; a < 3; ++a) {
+                if (periodic_[a])
+                    continue;
+                const bool lo_wall = tank && s.faces[2 * a], hi_wall = tank && s.faces[2 * a + 1];
+                bool other_walls = !tank;
+                for (int b = 0; tank && b < 3; ++b)
+                    other_walls |= b != a && (s.faces[2 * b] || s.faces[2 * b + 1]);
+                if (!other_walls && !lo_wall && !hi_wall)
+                    continue; // no particle has a coordinate on this axis
+                const long i0 = lo_wall ? -s.layers : other_walls ? 0 : n[a];
+                const long i1 = hi_wall ? n[a] + s.layers - 1 : other_walls ? n[a] - 1 : -1;
+                const double x0 = coord(s, n, a, i0), x1 = coord(s, n, a, i1);
+                if (x0 < d.lo[a] || !(x1 < d.hi[a]))
+                    throw Error(fmt::format(
+                        "{}: '{}' puts wall particles outside the domain on axis {}: they reach "
+                        "{:.6g} to {:.6g} m, the domain is {:.6g} to {:.6g} m{}",
+                        s.line, s.where, "xyz"[a], x0, x1, d.lo[a], d.hi[a],
+                        tank ? fmt::format(" (a tank's {} layers of dp lie beyond its min/max)",
+                                           s.layers)
+                             : std::string()));
+            }
+        }
+        for (const auto& t : terrains_)
+            check_coverage(d, t);
+    }
+
     void create_particles(Simulation& sim) override {
         for (const auto& s : shapes_) {
-            const std::size_t before = sim.store().size();
             if (s.type == Shape::tank)
                 make_tank(sim, s);
-            else
+            else if (s.type == Shape::box)
                 make_box(sim, s);
-            for (std::size_t i = before; i < sim.store().size(); ++i)
-                if (!sim.domain().inside(sim.store().positions()[i]))
-                    throw Error(
-                        sim.config().file() + ": '" + s.where +
-                        "' puts wall particles outside the domain (its outer layers need room: " +
-                        std::to_string(s.layers) + " x dp beyond min/max)");
+            else
+                make_mesh(sim, s);
         }
         make_terrains(sim);
     }
@@ -167,17 +225,15 @@ public:
             n[a] = static_cast<long>(std::floor((d.hi[a] - d.lo[a]) / dp_ + 1e-9));
         for (const auto& t : terrains_) {
             const std::size_t before = sim.store().size();
-            long columns = 0, missing = 0;
+            long columns = 0;
             std::set<std::array<long, 3>> cells;
             for (long j = 0; j < n[1]; ++j)
                 for (long i = 0; i < n[0]; ++i) {
                     const double x = d.lo[0] + (i + 0.5) * dp_, y = d.lo[1] + (j + 0.5) * dp_;
                     const auto zs = t.z(x, y);
                     const auto g = t.grid.gradient(x - t.shift[0], y - t.shift[1]);
-                    if (!zs || !g) {
-                        ++missing;
-                        continue;
-                    }
+                    if (!zs || !g)
+                        continue; // reported by check_coverage()
                     // Also at least `layers` below the lowest neighbour column's surface, so
                     // that no step between columns opens a gap.
                     double step = 0;
@@ -206,9 +262,9 @@ public:
                             "' makes no particle: the grid does not overlap the domain (check "
                             "the grid's corner, cellsize, `shift` and [domain])");
             log::info("boundary: terrain '{}': {} particles in {} columns ({} layers), elevation "
-                      "{:.4g} to {:.4g} m; {} lattice columns outside the grid or at NODATA",
+                      "{:.4g} to {:.4g} m",
                       t.where, made, columns, t.layers, t.grid.min_value() + t.shift[2],
-                      t.grid.max_value() + t.shift[2], missing);
+                      t.grid.max_value() + t.shift[2]);
             if (!sim.store().field(normal_).stored())
                 continue;
             // The surface a block meets is the staircase of the particles' lattice cells: each
@@ -242,37 +298,40 @@ public:
     /// than c to one of those surfaces? With c = dp/2 these are the fluid particles closer than
     /// dp to where wall particles sit.
     bool solid(const Vec3d& x, double c) const {
+        for (const auto& s : shapes_)
+            if (solid(s, x, c))
+                return true;
+        for (const auto& t : terrains_)
+            if (solid(t, x, c))
+                return true;
+        return false;
+    }
+    bool solid(const Shape& s, const Vec3d& x, double c) const {
         const double e = 1e-9 * dp_;
         const double half = 0.5 * dp_;
-        for (const auto& s : shapes_) {
-            if (s.type == Shape::box) {
-                if ((x.array() > s.lo.array() - c + e).all() &&
-                    (x.array() < s.hi.array() + c - e).all())
-                    return true;
-                continue;
-            }
-            bool within_outer = true, in_fluid_region = true;
-            for (int a = 0; a < 3; ++a) {
-                const double lo = s.lo[a] - (s.faces[2 * a] ? s.layers * dp_ : 0.0);
-                const double hi = s.hi[a] + (s.faces[2 * a + 1] ? s.layers * dp_ : 0.0);
-                if (s.faces[2 * a] || s.faces[2 * a + 1])
-                    within_outer &= x[a] > lo - half && x[a] < hi + half;
-                if (s.faces[2 * a] && x[a] < s.lo[a] + c - e)
-                    in_fluid_region = false;
-                if (s.faces[2 * a + 1] && x[a] > s.hi[a] - c + e)
-                    in_fluid_region = false;
-            }
-            if (within_outer && !in_fluid_region)
-                return true;
+        if (s.type == Shape::box)
+            return (x.array() > s.lo.array() - c + e).all() &&
+                   (x.array() < s.hi.array() + c - e).all();
+        if (s.type == Shape::mesh)
+            return s.surface->inside(x) || (c > e && s.surface->distance(x, c) < c - e);
+        bool within_outer = true, in_fluid_region = true;
+        for (int a = 0; a < 3; ++a) {
+            const double lo = s.lo[a] - (s.faces[2 * a] ? s.layers * dp_ : 0.0);
+            const double hi = s.hi[a] + (s.faces[2 * a + 1] ? s.layers * dp_ : 0.0);
+            if (s.faces[2 * a] || s.faces[2 * a + 1])
+                within_outer &= x[a] > lo - half && x[a] < hi + half;
+            if (s.faces[2 * a] && x[a] < s.lo[a] + c - e)
+                in_fluid_region = false;
+            if (s.faces[2 * a + 1] && x[a] > s.hi[a] - c + e)
+                in_fluid_region = false;
         }
-        // Terrain: the top particle of x's lattice column (below the surface, within dp of
-        // it) stands for the surface, as a tank's outer layer does for its face.
-        for (const auto& t : terrains_) {
-            const auto top = top_particle(t, x);
-            if (top && x[2] < *top + half + c - e)
-                return true;
-        }
-        return false;
+        return within_outer && !in_fluid_region;
+    }
+    /// Terrain: the top particle of x's lattice column (below the surface, within dp of it)
+    /// stands for the surface, as a tank's outer layer does for its face.
+    bool solid(const Terrain& t, const Vec3d& x, double c) const {
+        const auto top = top_particle(t, x);
+        return top && x[2] < *top + 0.5 * dp_ + c - 1e-9 * dp_;
     }
 
     /// Fluid particles closer than dp to where this module's wall particles sit (inside a box,
@@ -290,11 +349,62 @@ public:
     }
 
 private:
+    /// The domain's lattice columns (as make_terrains() walks them) where the terrain has no
+    /// surface: outside its grid, or next to a NODATA cell. None covered is an error; NODATA
+    /// holes are a warning with where they are (fluid above them falls through the terrain to
+    /// the domain's floor and is excluded).
+    void check_coverage(const Domain& d, const Terrain& t) const {
+        const long nx = static_cast<long>(std::floor((d.hi[0] - d.lo[0]) / dp_ + 1e-9));
+        const long ny = static_cast<long>(std::floor((d.hi[1] - d.lo[1]) / dp_ + 1e-9));
+        struct Holes {
+            long count = 0;
+            double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+            void add(double x, double y) {
+                ++count;
+                x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y),
+                y1 = std::max(y1, y);
+            }
+        } outside, nodata;
+        for (long j = 0; j < ny; ++j)
+            for (long i = 0; i < nx; ++i) {
+                const double x = d.lo[0] + (i + 0.5) * dp_, y = d.lo[1] + (j + 0.5) * dp_;
+                if (t.z(x, y))
+                    continue;
+                (t.grid.covers(x - t.shift[0], y - t.shift[1]) ? nodata : outside).add(x, y);
+            }
+        const long columns = nx * ny;
+        const auto& g = t.grid;
+        const double gx0 = g.x0() - 0.5 * g.cellsize() + t.shift[0];
+        const double gy0 = g.y0() - 0.5 * g.cellsize() + t.shift[1];
+        const double gx1 = gx0 + double(g.cols()) * g.cellsize();
+        const double gy1 = gy0 + double(g.rows()) * g.cellsize();
+        if (outside.count + nodata.count == columns)
+            throw Error(fmt::format(
+                "{}: '{}' gives no ground anywhere in the domain: its grid spans x {:.6g} to "
+                "{:.6g}, y {:.6g} to {:.6g} m (after shift), the domain x {:.6g} to {:.6g}, y "
+                "{:.6g} to {:.6g} m{} (check the grid's corner, cellsize, `shift` and [domain])",
+                t.line, t.where, gx0, gx1, gy0, gy1, d.lo[0], d.hi[0], d.lo[1], d.hi[1],
+                nodata.count ? ", and the part inside is NODATA" : ""));
+        if (nodata.count)
+            log::warn("boundary: terrain '{}' ({}): {} of the domain's {} lattice columns fall "
+                      "on NODATA cells, within x {:.6g} to {:.6g}, y {:.6g} to {:.6g} m: no "
+                      "ground there; fluid over them falls to the domain's floor and is "
+                      "excluded (fill the holes in the grid if that is not meant)",
+                      t.where, t.line, nodata.count, columns, nodata.x0, nodata.x1, nodata.y0,
+                      nodata.y1);
+        if (outside.count)
+            log::info("boundary: terrain '{}': {} of the domain's {} lattice columns lie "
+                      "outside its grid (x {:.6g} to {:.6g}, y {:.6g} to {:.6g} m): no ground "
+                      "there",
+                      t.where, outside.count, columns, gx0, gx1, gy0, gy1);
+    }
+
     Shape check(const Simulation&, const Section& t, Shape s) {
         for (int a = 0; a < 3; ++a)
             if (!(s.hi[a] > s.lo[a]))
                 t.fail("max", "must be greater than min on every axis");
         s.where = t.path();
+        s.line = t.where();
         return s;
     }
 
@@ -388,6 +498,66 @@ private:
                         nrm = Vec3d::UnitZ(); // a box one particle thick on every axis
                     add(sim, point(s, n, i, j, k), nrm);
                 }
+    }
+
+    /// A mesh's particles: the domain's dp lattice (as terrain's) inside the surface; with
+    /// layers > 0 only those within `layers` lattice steps of an outside point on any axis
+    /// (a Chebyshev band, as a box's shell is). Each particle's normal is the sum of the unit
+    /// directions in which an outside point is nearest (a box's rule).
+    void make_mesh(Simulation& sim, const Shape& s) {
+        const Domain& d = sim.domain();
+        std::array<long, 3> i0, n;
+        for (int a = 0; a < 3; ++a) {
+            const long dom = static_cast<long>(std::floor((d.hi[a] - d.lo[a]) / dp_ + 1e-9));
+            i0[a] = std::clamp(static_cast<long>(std::floor((s.lo[a] - d.lo[a]) / dp_ - 0.5)), 0L,
+                               dom - 1);
+            const long i1 = std::clamp(
+                static_cast<long>(std::ceil((s.hi[a] - d.lo[a]) / dp_ - 0.5)), 0L, dom - 1);
+            n[a] = i1 - i0[a] + 1;
+        }
+        const Vec3d o = d.lo + dp_ * Vec3d(double(i0[0]), double(i0[1]), double(i0[2]));
+        const std::vector<char> in = s.surface->sample(o, dp_, n);
+        auto at = [&](long i, long j, long k) -> bool {
+            if (i < 0 || j < 0 || k < 0 || i >= n[0] || j >= n[1] || k >= n[2])
+                return false;
+            return in[std::size_t((k * n[1] + j) * n[0] + i)] != 0;
+        };
+        // Steps from (i, j, k) to the first outside point along each of the 6 directions,
+        // up to `cap` (cap + 1: none that near).
+        const long cap = s.layers > 0 ? s.layers : 8;
+        auto steps = [&](long i, long j, long k, int a, long side) {
+            for (long m = 1; m <= cap; ++m) {
+                std::array<long, 3> q{i, j, k};
+                q[a] += side * m;
+                if (!at(q[0], q[1], q[2]))
+                    return m;
+            }
+            return cap + 1;
+        };
+        const bool normals = sim.store().field(normal_).stored();
+        const std::size_t before = sim.store().size();
+        for (long k = 0; k < n[2]; ++k)
+            for (long j = 0; j < n[1]; ++j)
+                for (long i = 0; i < n[0]; ++i) {
+                    if (!at(i, j, k))
+                        continue;
+                    std::array<long, 6> m;
+                    for (int a = 0; a < 3; ++a)
+                        for (int sd = 0; sd < 2; ++sd)
+                            m[2 * a + sd] = steps(i, j, k, a, sd ? 1 : -1);
+                    const long near = *std::min_element(m.begin(), m.end());
+                    if (s.layers > 0 && near > s.layers)
+                        continue; // deeper than the shell
+                    Vec3d nrm = Vec3d::Zero();
+                    if (normals && near <= cap)
+                        for (int a = 0; a < 3; ++a)
+                            nrm[a] =
+                                (m[2 * a + 1] == near ? 1.0 : 0.0) - (m[2 * a] == near ? 1.0 : 0.0);
+                    add(sim, o + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5),
+                        nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ());
+                }
+        log::info("boundary: mesh '{}': {} particles ({})", s.where, sim.store().size() - before,
+                  s.layers ? std::to_string(s.layers) + " layers" : std::string("solid"));
     }
 
     std::vector<Shape> shapes_;

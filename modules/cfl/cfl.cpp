@@ -35,15 +35,13 @@ public:
 
     void configure(Simulation& sim, Section root) override {
         Section s = root.table("sph");
-        cfl_ = s.number("cfl", 0.2);
-        if (!(cfl_ > 0 && cfl_ <= 1))
-            s.fail("cfl", "must be in (0, 1]");
-        floor_ratio_ = s.number("dt_floor_ratio", 1e-3);
+        cfl_ = s.number("cfl", Range::gt(0).le(1), 0.2);
+        floor_ratio_ =
+            s.number("dt_floor_ratio",
+                     Range::ge(0).lt(1).because("share of the initial step; 0: no floor"), 1e-3);
         // A fixed step instead of the CFL one (verification, or a deliberately unstable run):
         // the CFL limits are still computed, reported and checked against the floor.
-        dt_fixed_ = s.number("dt_fixed", 0.0);
-        if (!(dt_fixed_ >= 0) || !std::isfinite(dt_fixed_))
-            s.fail("dt_fixed", "must be >= 0 (s; 0: the CFL step)");
+        dt_fixed_ = s.number("dt_fixed", Range::ge(0).because("s; 0: the CFL step"), 0.0);
         sim.set_param("cfl", cfl_); // other modules' initial_dt() scale their limits by it
         h_ = sim.param("h");
         c0_ = sim.param("c0");

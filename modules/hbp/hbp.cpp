@@ -53,43 +53,26 @@ public:
                    : model == "bingham"          ? M::bingham
                    : model == "herschel_bulkley" ? M::herschel_bulkley
                                                  : M::hbp;
-        r_.K = s.number("K");
-        if (!(r_.K >= 0))
-            s.fail("K", "must be >= 0");
-        if (r_.model == M::herschel_bulkley || r_.model == M::hbp) {
-            r_.n = s.number("n", 1.0);
-            if (!(r_.n > 0))
-                s.fail("n", "must be > 0");
-        }
-        if (r_.model == M::hbp) {
-            r_.m = s.number("m");
-            if (!(r_.m > 0))
-                s.fail("m", "must be > 0");
-        }
+        r_.K = s.number("K", Range::ge(0).because("consistency, Pa s^n"));
+        if (r_.model == M::herschel_bulkley || r_.model == M::hbp)
+            r_.n = s.number("n", Range::gt(0).le(5).because("flow index"), 1.0);
+        if (r_.model == M::hbp)
+            r_.m = s.number("m", Range::gt(0).because("Papanastasiou exponent, s"));
         if (r_.model != M::newtonian) {
             if (s.has("tau_y") && (s.has("coh") || s.has("phi_deg")))
                 s.fail("tau_y", "give either tau_y or coh and phi_deg, not both");
             if (s.has("tau_y")) {
-                r_.coh = s.number("tau_y");
-                if (!(r_.coh >= 0))
-                    s.fail("tau_y", "must be >= 0");
+                r_.coh = s.number("tau_y", Range::ge(0).because("yield stress, Pa"));
             } else {
-                r_.coh = s.number("coh", 0.0);
-                if (!(r_.coh >= 0))
-                    s.fail("coh", "must be >= 0");
-                const double phi = s.number("phi_deg", 0.0);
-                if (!(phi >= 0 && phi < 90))
-                    s.fail("phi_deg", "must be in [0, 90)");
+                r_.coh = s.number("coh", Range::ge(0).because("cohesion, Pa"), 0.0);
+                const double phi = s.number(
+                    "phi_deg", Range::ge(0).lt(90).because("friction angle, degrees"), 0.0);
                 r_.tan_phi = std::tan(phi * std::numbers::pi / 180.0);
-                r_.lambda_p = s.number("lambda_p", 1.0);
-                if (!(r_.lambda_p >= 0 && r_.lambda_p <= 1))
-                    s.fail("lambda_p", "must be in [0, 1]");
+                r_.lambda_p = s.number("lambda_p", Range::ge(0).le(1), 1.0);
             }
         }
         if (s.has("eta_max")) {
-            r_.eta_max = s.number("eta_max");
-            if (!(r_.eta_max > 0))
-                s.fail("eta_max", "must be > 0");
+            r_.eta_max = s.number("eta_max", Range::gt(0).because("viscosity cap, Pa s"));
         }
         const bool ideal_yield = (r_.model == M::bingham || r_.model == M::herschel_bulkley) &&
                                  (r_.coh > 0 || r_.tan_phi > 0);
@@ -106,9 +89,7 @@ public:
                  : basal == "freeslip" ? Basal::freeslip
                                        : Basal::coulomb;
         if (basal_ == Basal::coulomb) {
-            mu_base_ = b.number("mu_base");
-            if (!(mu_base_ >= 0))
-                b.fail("mu_base", "must be >= 0");
+            mu_base_ = b.number("mu_base", Range::ge(0).because("basal friction coefficient"));
         }
         h_ = sim.param("h");
         mass_ = sim.param("mass");

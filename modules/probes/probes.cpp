@@ -48,24 +48,27 @@ public:
             if (p.type == "profile") {
                 p.axis = s.choice("axis", {"x", "y", "z"}, "z")[0] - 'x';
                 p.component = s.choice("component", {"x", "y", "z"}, "x")[0] - 'x';
-                p.from = s.number("from");
-                p.to = s.number("to");
+                p.from = s.number("from", Range::any().because("m"));
+                p.to = s.number("to", Range::any().because("m"));
                 if (!(p.to > p.from))
                     s.fail("to", "must be greater than 'from'");
-                const auto bins = s.integer("bins");
-                if (bins < 1 || bins > 100000)
-                    s.fail("bins", "must be in [1, 100000]");
-                p.bins = static_cast<int>(bins);
+                p.bins = static_cast<int>(s.integer("bins", Range::ge(1).le(100000)));
             } else if (p.type == "force") {
                 p.structure = s.string("structure");
                 where_[p.name] = s.where("structure");
             } else if (p.type == "front") {
                 const auto ax = s.choice("axis", {"x", "y", "z"}, "x");
                 p.axis = ax[0] - 'x';
-                p.floor = s.number("floor", sim.domain().lo[2]);
-                p.contact = s.number("contact", 2 * dp_);
+                p.floor = s.number("floor", Range::any().because("m"), sim.domain().lo[2]);
+                p.contact = s.number("contact", Range::gt(0).because("m"), 2 * dp_);
             } else {
                 p.at = s.vec3("position");
+                // A height probe reads the surface over (x, y): its z does not matter.
+                const Domain& d = sim.domain();
+                for (int a = 0; a < (p.type == "height" ? 2 : 3); ++a)
+                    if (!d.periodic[a] && !(p.at[a] >= d.lo[a] && p.at[a] <= d.hi[a]))
+                        s.fail("position",
+                               std::string("lies outside the domain along ") + "xyz"[a]);
             }
             for (const auto& q : probes_)
                 if (q.name == p.name)

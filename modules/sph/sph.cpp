@@ -2,6 +2,7 @@
 #include "sph/sph.hpp"
 #include "sph/fields.hpp"
 
+#include "boundary/wall_geometry.hpp"
 #include "core/log.hpp"
 #include "neighbor/pair_loop.hpp"
 #include "runtime/simulation.hpp"
@@ -14,6 +15,8 @@ namespace {
 
 struct Fill {
     Vec3d lo, hi;
+    std::string where; ///< "fluid.box[0]"
+    std::string line;  ///< "case.toml:12"
 };
 
 class SphModule final : public Module {
@@ -26,19 +29,16 @@ public:
 
     void configure(Simulation& sim, Section root) override {
         Section s = root.table("sph");
-        p_.dp = s.number("dp");
-        if (!(p_.dp > 0))
-            s.fail("dp", "must be > 0, got " + std::to_string(p_.dp));
-        const double coefh = s.number("coefh", 1.0);
-        if (!(coefh > 0))
-            s.fail("coefh", "must be > 0");
+        p_.dp = s.number("dp", Range::gt(0).because("particle spacing, m"));
+        // h = coefh sqrt(3) dp: below 0.5 a particle has almost no neighbours; above 4 the
+        // neighbour count (~ 150 coefh^3) makes a step cost thousands of pairs per particle.
+        const double coefh = s.number("coefh", Range::ge(0.5).le(4), 1.0);
         p_.h = coefh * std::sqrt(3.0) * p_.dp;
-        p_.gamma = s.number("gamma", 7.0);
-        if (!(p_.gamma > 0))
-            s.fail("gamma", "must be > 0");
-        p_.alpha_h = s.number("alpha_h", 0.1);
-        p_.beta_h = s.number("beta_h", 0.1);
-        p_.delta = s.number("delta", 0.1);
+        p_.gamma =
+            s.number("gamma", Range::ge(1).le(10).because("Tait exponent, 7 for water"), 7.0);
+        p_.alpha_h = s.number("alpha_h", Range::ge(0).le(10), 0.1);
+        p_.beta_h = s.number("beta_h", Range::ge(0).le(10), 0.1);
+        p_.delta = s.number("delta", Range::ge(0).le(1).because("0 switches diffusion off"), 0.1);
         const auto diff = s.choice("diffusion", {"fourtakas", "molteni", "none"}, "fourtakas");
         p_.diffusion = diff == "none"      ? SphParams::Diffusion::none
                        : diff == "molteni" ? SphParams::Diffusion::molteni
@@ -50,19 +50,13 @@ public:
         for (int a = 0; a < 3; ++a)
             if (sim.domain().periodic[a])
                 p_.g_hydro[a] = 0;
-        rho_min_ = s.number("rho_min_ratio", 0.7);
-        rho_max_ = s.number("rho_max_ratio", 1.3);
-        if (!(rho_min_ > 0 && rho_min_ < 1))
-            s.fail("rho_min_ratio", "must be in (0, 1)");
-        if (!(rho_max_ > 1))
-            s.fail("rho_max_ratio", "must be > 1");
+        rho_min_ = s.number("rho_min_ratio", Range::gt(0).lt(1), 0.7);
+        rho_max_ = s.number("rho_max_ratio", Range::gt(1), 1.3);
 
         Section f = root.table("fluid");
-        p_.rho0 = f.number("rho0", 1000.0);
-        if (!(p_.rho0 > 0))
-            f.fail("rho0", "must be > 0");
+        p_.rho0 = f.number("rho0", Range::gt(0).because("kg/m^3"), 1000.0);
         for (auto& b : f.tables("box")) {
-            Fill fl{b.vec3("min"), b.vec3("max")};
+            Fill fl{b.vec3("min"), b.vec3("max"), b.path(), b.where()};
             for (int a = 0; a < 3; ++a)
                 if (!(fl.hi[a] > fl.lo[a]))
                     b.fail("max", "must be greater than min on every axis");
@@ -81,13 +75,10 @@ public:
         const Vec3d up = gh > 0 ? Vec3d(-p_.g_hydro / gh) : Vec3d(0, 0, 1);
         for (const auto& fl : fills_)
             hmax = std::max(hmax, std::abs(up.dot(fl.hi - fl.lo)));
-        const double v_est = s.number("v_est", 0.0);
-        if (!(v_est >= 0))
-            s.fail("v_est", "must be >= 0");
-        const double coefsound = s.number("coefsound", 10.0);
-        if (!(coefsound > 0))
-            s.fail("coefsound", "must be > 0");
-        p_.c0 = s.has("c0") ? s.number("c0") : coefsound * std::max(std::sqrt(gh * hmax), v_est);
+        const double v_est = s.number("v_est", Range::ge(0).because("m/s"), 0.0);
+        const double coefsound = s.number("coefsound", Range::gt(0), 10.0);
+        p_.c0 = s.has("c0") ? s.number("c0", Range::gt(0).because("m/s"))
+                            : coefsound * std::max(std::sqrt(gh * hmax), v_est);
         if (!(p_.c0 > 0))
             s.fail("c0", "could not be derived (no gravity across a non-periodic axis, no fill, no "
                          "v_est): set sph.c0 or sph.v_est");
@@ -145,14 +136,45 @@ public:
             .body = [this](NodeContext& c) { forces(c); };
     }
 
+    /// Before any particle: how much of each fill lies where the boundary module removes
+    /// fluid (in wall material or closer than dp/2 to it). All of it is an error; part of it
+    /// (a fill drawn through an obstacle or into the ground, as a box of debris on a slope
+    /// is) is a log line with the share.
+    void check_geometry(Simulation& sim) override {
+        const auto& walls = sim.shared<WallGeometry>("walls");
+        double total = 0;
+        for (const auto& fl : fills_) {
+            const auto n = lattice(fl);
+            total += double(n[0]) * double(n[1]) * double(n[2]);
+        }
+        sim.store().check_room(total, "the fluid fills");
+        for (const auto& fl : fills_) {
+            const auto o = walls.overlap(fl.lo, p_.dp, lattice(fl), 0.5 * p_.dp);
+            if (o.fraction == 0)
+                continue;
+            if (o.fraction == 1)
+                throw Error(fl.line + ": fill '" + fl.where + "' lies entirely in wall material (" +
+                            join(o.walls) + "): it would make no fluid");
+            log::info("sph: fill '{}' ({}): {:.1f} % of it lies in wall material or within dp/2 "
+                      "of it ({}); those particles are removed at set-up",
+                      fl.where, fl.line, 100 * o.fraction, join(o.walls));
+        }
+    }
+
+    /// Particles per axis of a fill: floor, so that particle volumes stay inside the box
+    /// (never overlapping a wall at max).
+    std::array<long, 3> lattice(const Fill& fl) const {
+        std::array<long, 3> n;
+        for (int a = 0; a < 3; ++a)
+            n[a] =
+                std::max(1L, static_cast<long>(std::floor((fl.hi[a] - fl.lo[a]) / p_.dp + 1e-9)));
+        return n;
+    }
+
     void create_particles(Simulation& sim) override {
         auto& st = sim.store();
         for (const auto& fl : fills_) {
-            std::array<long, 3> n;
-            // floor: particle volumes stay inside the box (never overlap a wall at max).
-            for (int a = 0; a < 3; ++a)
-                n[a] = std::max(
-                    1L, static_cast<long>(std::floor((fl.hi[a] - fl.lo[a]) / p_.dp + 1e-9)));
+            const auto n = lattice(fl);
             for (long k = 0; k < n[2]; ++k)
                 for (long j = 0; j < n[1]; ++j)
                     for (long i = 0; i < n[0]; ++i)

@@ -16,8 +16,8 @@ public:
     }
     void configure(sabo::Simulation&, sabo::Section root) override {
         sabo::Section s = root.table("fault");
-        step_ = s.integer("step");
-        id_ = static_cast<std::uint64_t>(s.integer("id"));
+        step_ = s.integer("step", sabo::Range::ge(0));
+        id_ = static_cast<std::uint64_t>(s.integer("id", sabo::Range::ge(0)));
     }
     void declare(sabo::Declarations& d) override {
         vel_ = d.field("velocity", {.type = sabo::FieldType::vec3f, .state = true, .output = true});

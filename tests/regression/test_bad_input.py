@@ -47,12 +47,12 @@ attempt("structure_nu", blk.replace("nu = 0.3", "nu = 0.7"), r"structure_nu\.tom
 attempt("structure_outside", blk.replace("max = [0.4, 0.08, 0.42]", "max = [0.4, 0.08, 0.6]"),
         r"structure_outside\.toml:\d+: key 'structure\[0\]\.max' lies outside the domain on axis z")
 attempt("structure_in_wall", blk.replace("min = [0.2, 0.0, 0.22]", "min = [0.2, 0.0, -0.01]"),
-        r"structure_in_wall\.toml: structure 'float' overlaps a wall")
+        r"structure_in_wall\.toml:\d+: structure 'float' overlaps a wall")
 attempt("structures_overlap", blk + blk[blk.index("[[structure]]"):blk.index("[[probe]]")].replace(
     '"float"', '"other"').replace("min = [0.2, 0.0, 0.22]", "min = [0.3, 0.0, 0.3]"),
-        r"structures_overlap\.toml: structure '(float|other)' overlaps structure '(float|other)'")
+        r"structures_overlap\.toml:\d+: structure 'other' overlaps structure 'float' \(.*structures_overlap\.toml:\d+\): their boxes share a volume")
 attempt("structure_split", blk.replace("nu = 0.3", "nu = 0.3\nsplit = [20, 1, 1]"),
-        r"structure_split\.toml: structure 'float' is 10 particles along x, fewer than its split 20")
+        r"structure_split\.toml:\d+: structure 'float' is 10 particles along x, fewer than its split 20")
 # Loads and bonds: a load on a structure that does not exist or a block outside the split grid,
 # bonds without the blocks module, alpha out of range, a missing strength.
 bc = open(case("bonded_column")).read()
@@ -68,4 +68,55 @@ attempt("bonds_no_strength", bc.replace("sigma_t0 = 5e3\n", ""),
         r"bonds_no_strength\.toml:\d+: key 'bonds\.sigma_t0' ")
 attempt("bonds_structures", bc.replace("to_foundation = true", 'to_foundation = true\nstructures = ["pier"]'),
         r"bonds_structures\.toml:\d+: bonds\.structures names 'pier', which is no \[\[structure\]\]")
+# Geometry, checked before any particle is made (Module::check_geometry): a fill entirely in a
+# wall, a structure sunk into one, a tank whose wall layers leave the domain, a terrain that
+# covers none of the domain.
+db = open(case("dambreak")).read()
+attempt("fill_in_wall", db.replace("[boundary]", "[[fluid.box]]\nmin = [0.92, 0.26, 0.02]\n"
+                                   "max = [1.0, 0.34, 0.3]\n\n[boundary]"),
+        r"fill_in_wall\.toml:\d+: fill 'fluid\.box\[1\]' lies entirely in wall material "
+        r"\(boundary\.box\[0\]\): it would make no fluid")
+attempt("structure_sunk", blk.replace("min = [0.2, 0.0, 0.22]", "min = [0.2, 0.0, -0.05]"),
+        r"structure_sunk\.toml:\d+: structure 'float': [\d.]+ % of it lies in wall material "
+        r"\(boundary\.tank\[0\]\): move it clear, or set cut_by_walls = true")
+attempt("tank_outside", base.replace("min = [-0.1, -0.1, -0.1]", "min = [-0.02, -0.1, -0.1]"),
+        r"tank_outside\.toml:\d+: 'boundary\.tank\[0\]' puts wall particles outside the domain "
+        r"on axis x: they reach -0.03 to 0.23 m, the domain is -0.02 to 0.3 m")
+valley = open(os.path.join(os.path.dirname(case("valley")), "coarse.toml")).read()
+asc = open(os.path.join(os.path.dirname(case("valley")), "valley.asc")).read()
+with open(os.path.join(tmp, "valley.asc"), "w") as f:
+    f.write(asc)
+attempt("terrain_nowhere", valley.replace('file = "valley.asc"', 'file = "valley.asc"\nshift = [5000.0, 0.0, 0.0]'),
+        r"terrain_nowhere\.toml:\d+: 'boundary\.terrain\[0\]' gives no ground anywhere in the "
+        r"domain: its grid spans x 5000 to 6000")
+
+# What set-up will trim, and holes in a terrain, are reported in the log before any particle
+# is made (a NODATA hole is a warning naming where it is).
+rows = asc.splitlines()
+head = [r for r in rows if r[:1].isalpha()]
+ncols, nrows = int(head[0].split()[1]), int(head[1].split()[1])
+grid = [r.split() for r in rows[len(head):]]
+# cells: columns 200-203 (x 500-510 m), rows 56-61 from the north (y -5 to 10 m)
+for r in range(56, 62):
+    for col in range(200, 204):
+        grid[r][col] = "-9999"
+with open(os.path.join(tmp, "holes.asc"), "w") as f:
+    f.write("\n".join(head + [" ".join(r) for r in grid]) + "\n")
+holes = os.path.join(tmp, "holes.toml")
+with open(holes, "w") as f:
+    f.write(valley.replace('file = "valley.asc"', 'file = "holes.asc"'))
+p = run(["info", holes], check=False)
+hole = re.search(r"terrain 'boundary\.terrain\[0\]' \(.*holes\.toml:\d+\): (\d+) of the domain's "
+                 r"\d+ lattice columns fall on NODATA cells, within x ([\d.]+) to ([\d.]+), "
+                 r"y (-?[\d.]+) to (-?[\d.]+) m", p.stderr)
+c.check(p.returncode == 0 and hole is not None, f"a NODATA hole is reported: {p.stderr[-600:]!r}")
+if hole:
+    # Lattice columns next to a NODATA cell centre have no bilinear surface: the hole's
+    # cells (centres x 501.25-508.75, y -3.75-8.75) widened by up to one cell (2.5 m).
+    x0, x1, y0, y1 = (float(v) for v in hole.groups()[1:])
+    c.check(498.75 <= x0 <= 501.25 and 508.75 <= x1 <= 511.25 and -6.25 <= y0 <= -3.75
+            and 8.75 <= y1 <= 11.25, f"the hole lies at x {x0}-{x1}, y {y0}-{y1} m")
+trim = re.search(r"fill 'fluid\.box\[0\]' \(.*holes\.toml:\d+\): ([\d.]+) % of it lies in wall "
+                 r"material or within dp/2 of it \(boundary\.terrain\[0\]\)", p.stderr)
+c.check(trim is not None, "the share of the debris box drawn into the ground is reported")
 c.done()

@@ -1,5 +1,6 @@
 """Hostile input (issue 8): 1,000 mutated case files (random edits of valid ones) thrown at
-`sabo info` and `sabo run --end-time 0`. No crash (a signal, an exit code other than 0 or 1),
+`sabo info --calibrate 2` (set-up and the first two steps of every case it accepts) and
+`sabo run --end-time 0`. No crash (a signal, an exit code other than 0 or 1),
 no hang (20 s each), no sanitizer report (`run` uses SABO_FUZZ, a sanitizer build of sabo, as
 CI runs it; `info`, whose set-up `run` repeats, the release build); every rejection is one line `sabo: error: ...` that names the case file, a key or
 the quantity that is wrong.
@@ -101,7 +102,7 @@ def one(job):
     # `run --end-time 0` (set-up and the t = 0 outputs: everything `info` does and more) with
     # the sanitizer build; `info` with the release build (the sanitizer's start-up, 0.15 s a
     # process, would double the test's time for no code that run does not cover).
-    for binary, args in ((SABO, ["info", path]),
+    for binary, args in ((SABO, ["info", path, "--calibrate", "2"]),
                          (BIN, ["run", path, "--end-time", "0", "--quiet", "--out",
                                 os.path.join(d, "out")])):
         t0 = time.time()

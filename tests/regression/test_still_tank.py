@@ -1,6 +1,7 @@
 """Still tank: after 1 s at rest, max |v| < 2 % of sqrt(g H), bottom pressure within 5 % of
 rho0 g H, and no particle leaves the tank (PHYSICS.md §1-2, issue acceptance)."""
 import math
+import re
 
 import h5py
 import numpy as np
@@ -30,4 +31,17 @@ c.check(abs(p_bottom - rho0 * g * H) < 0.05 * rho0 * g * H,
 inside = (x[:, 0] > 0) & (x[:, 0] < 0.2) & (x[:, 1] > 0) & (x[:, 1] < 0.2) & (x[:, 2] > 0)
 c.check(bool(inside.all()) and r["excluded_particles"] == 0 and len(x) == r["initial_particles"]["fluid"],
         f"no particle left the tank ({len(x)} fluid inside, {r['excluded_particles']} excluded)")
+
+# `sabo info` estimates the steps from a short calibration: a column at rest keeps its acoustic
+# step, so the estimate must be within 10 % of the steps the run took (a flow that speeds up
+# would take more than estimated; this one does not).
+p = run(["info", case("still_tank"), "--calibrate", "20"])
+m = re.search(r"calibration: (\d+) steps on \d+ threads, ([\d.e+-]+) s a step .*\n"
+              r"estimate: about (\d+) steps and (.+) of wall time to t = 1 s, (\d+) MB peak memory",
+              p.stdout)
+c.check(m is not None and int(m.group(1)) == 20, f"info reports a calibration: {p.stdout[-400:]!r}")
+if m:
+    est = int(m.group(3))
+    c.check(abs(est - r["steps"]) <= 0.1 * r["steps"],
+            f"info's estimate {est} steps against the run's {r['steps']} (within 10 %)")
 c.done()
