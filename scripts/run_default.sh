@@ -5,4 +5,4 @@ cd "$(dirname "$0")/.."
 bash scripts/deps.sh
 bash scripts/build.sh
 ./build/sabo run cases/pier/coarse.toml --out out/pier_coarse --plots "$@"
-echo "sabo: output in $(pwd)/out/pier_coarse (run.json, particles.xdmf for ParaView, blocks.csv, forces.csv, bonds.csv, plots/)"
+echo "sabo: output in $(pwd)/out/pier_coarse (report.html, run.json, particles.xdmf and open_in_paraview.py for ParaView, blocks.csv, forces.csv, bonds.csv, plots/)"
