@@ -31,6 +31,7 @@ if(SABO_SANITIZE)
                       -fno-sanitize-recover=undefined -fno-omit-frame-pointer -O1 -g1
                       -Wno-maybe-uninitialized)
   add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(SABO_SANITIZED) # tests/unit/neighbor_points.hpp thins its reference
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unknown-pragmas -Wno-missing-field-initializers)

@@ -10,6 +10,16 @@
 
 namespace sabo::test {
 
+/// The particles whose neighbours the O(N^2) brute-force reference checks: all of them, or
+/// every 5th in a sanitizer build (SABO_SANITIZED), where the drivers under test still run over
+/// every particle (their memory accesses are what the sanitizers check) but the reference
+/// would take a minute of CI.
+#ifdef SABO_SANITIZED
+constexpr Index kReferenceStride = 5;
+#else
+constexpr Index kReferenceStride = 1;
+#endif
+
 /// 3000 random points in the domain, 300 on cell faces, 50 on the low x edge (the high edge is
 /// outside: [lo, hi)).
 inline std::vector<Vec3d> make_points(const Domain& d, const CellGrid& g, unsigned seed) {

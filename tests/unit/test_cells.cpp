@@ -39,32 +39,44 @@ void check_against_brute_force(const Domain& d, double radius) {
     CellList cl;
     cl.build(g, x, kind);
     REQUIRE(cl.binned() == x.size());
+    // Per-element conditions are counted (one CHECK each at the end: a million CHECKs cost
+    // most of this test's time under the sanitizers).
+    long unordered = 0, wrong_kind = 0, wrong_r2 = 0, wrong_image = 0, wrong_dist = 0;
     // CSR order is stable: within a cell, fluid first, then the other kinds, each by index.
     for (std::size_t c = 0; c < cl.cells(); ++c) {
         for (auto k = cl.cell_begin(c) + 1; k < cl.fluid_end(c); ++k)
-            CHECK(cl.order()[k - 1] < cl.order()[k]);
+            unordered += !(cl.order()[k - 1] < cl.order()[k]);
         for (auto k = cl.fluid_end(c) + 1; k < cl.cell_end(c); ++k)
-            CHECK(cl.order()[k - 1] < cl.order()[k]);
+            unordered += !(cl.order()[k - 1] < cl.order()[k]);
         for (auto k = cl.cell_begin(c); k < cl.cell_end(c); ++k)
-            CHECK((kind[cl.order()[k]] == 0) == (k < cl.fluid_end(c)));
+            wrong_kind += (kind[cl.order()[k]] == 0) != (k < cl.fluid_end(c));
     }
+    CHECK(unordered == 0);
+    CHECK(wrong_kind == 0);
     std::size_t pairs = 0;
     for (Index i = 0; i < x.size(); ++i) {
         std::multiset<std::pair<Index, double>> found;
         cl.for_each_neighbor(i, x, [&](Index j, const Vec3d& dx, double r2) {
-            CHECK(dx.squaredNorm() == r2);
+            wrong_r2 += dx.squaredNorm() != r2;
             found.insert({j, r2});
         });
+        pairs += found.size();
+        if (i % test::kReferenceStride)
+            continue;
         const auto expect = brute_force(d, x, i, radius);
         // The same images; distances agree to round-off of the shifted difference.
         REQUIRE(found.size() == expect.size());
         auto a = found.begin();
         for (auto b = expect.begin(); b != expect.end(); ++a, ++b) {
-            CHECK(a->first == b->first);
-            CHECK(a->second == doctest::Approx(b->second).epsilon(1e-12));
+            wrong_image += a->first != b->first;
+            // doctest::Approx(b).epsilon(1e-12), counted
+            wrong_dist += !(std::abs(a->second - b->second) <
+                            1e-12 * (1 + std::max(std::abs(a->second), std::abs(b->second))));
         }
-        pairs += found.size();
     }
+    CHECK(wrong_r2 == 0);
+    CHECK(wrong_image == 0);
+    CHECK(wrong_dist == 0);
     CHECK(pairs > 0);
 
     // The parallel gather driver (with its cell-box pruning) sees the same images.
@@ -79,27 +91,31 @@ void check_against_brute_force(const Domain& d, double radius) {
     };
     std::vector<std::multiset<std::pair<Index, double>>> got(x.size());
     gather(cl, std::span<const Vec3d>(x), Collect{&got});
+    long gather_wrong = 0;
     for (Index i = 0; i < x.size(); i += 7) {
         const auto expect = brute_force(d, x, i, radius);
         REQUIRE(got[i].size() == expect.size());
         auto a = got[i].begin();
         for (auto b = expect.begin(); b != expect.end(); ++a, ++b)
-            CHECK(a->first == b->first);
+            gather_wrong += a->first != b->first;
     }
+    CHECK(gather_wrong == 0);
     // A kernel that asks for fluid neighbours only sees exactly the fluid subset.
     struct FluidOnly : Collect {
         bool fluid_only(Index) const { return true; }
     };
     std::vector<std::multiset<std::pair<Index, double>>> fluid(x.size());
     gather(cl, std::span<const Vec3d>(x), FluidOnly{{&fluid}});
+    long fluid_wrong = 0;
     for (Index i = 0; i < x.size(); i += 7) {
         std::size_t n = 0;
         for (const auto& [j, r2] : brute_force(d, x, i, radius))
             n += kind[j] == 0;
-        CHECK(fluid[i].size() == n);
+        fluid_wrong += fluid[i].size() != n;
         for (const auto& [j, r2] : fluid[i])
-            CHECK(kind[j] == 0);
+            fluid_wrong += kind[j] != 0;
     }
+    CHECK(fluid_wrong == 0);
 }
 
 } // namespace

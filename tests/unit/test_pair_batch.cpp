@@ -11,6 +11,7 @@
 
 #include <doctest/doctest.h>
 
+#include <atomic>
 #include <map>
 #include <random>
 #include <set>
@@ -29,25 +30,32 @@ struct BatchCollect {
     std::vector<std::uint8_t> const* kind;
     float r2;
     mutable std::vector<int>* calls = nullptr;
+    /// Conditions that failed in batch(), counted there (it runs on the worker threads; a CHECK
+    /// per neighbour also made this the slowest unit test under the sanitizers).
+    std::atomic<long>* bad = nullptr;
     using Acc = std::multiset<Entry>;
     bool active(Index) const { return true; }
     bool fluid_only(Index i) const { return (*kind)[i] != 0; }
     float radius2() const { return r2; }
     void begin(Index, Acc& a) const { a.clear(); }
     void batch(Index i, Acc& a, const NeighborBatch::Part& p, int part) const {
-        REQUIRE(p.n % NeighborBatch::kLanes == 0);
-        REQUIRE(p.n <= NeighborBatch::kCap + NeighborBatch::kLanes);
+        if (p.n % NeighborBatch::kLanes != 0 || p.n > NeighborBatch::kCap + NeighborBatch::kLanes) {
+            ++*bad; // a whole number of lanes, at most a full batch plus its padding
+            return;
+        }
         if (calls)
             ++(*calls)[i];
+        long b = 0;
         for (int k = 0; k < p.n; ++k) {
             if (p.j[k] == i) { // padding: zero separation, adds nothing
-                CHECK(p.r2[k] == 0.0f);
-                CHECK(p.dx[k] == 0.0f);
+                b += p.r2[k] != 0.0f || p.dx[k] != 0.0f;
                 continue;
             }
-            CHECK(((*kind)[p.j[k]] == 0) == (part == 0)); // part 0: fluid neighbours
+            b += ((*kind)[p.j[k]] == 0) != (part == 0); // part 0: fluid neighbours
             a.insert({p.j[k], p.dx[k], p.dy[k], p.dz[k], p.r2[k]});
         }
+        if (b)
+            *bad += b;
     }
     void end(Index i, const Acc& a) const { (*out)[i] = a; }
 };
@@ -77,11 +85,14 @@ void check_domain(const Domain& d, double radius) {
     const float r2 = static_cast<float>(radius * radius);
 
     Seen simd(x.size()), scalar(x.size()), offs(x.size()), per_pair(x.size());
-    gather_batched(cl, BatchCollect{&simd, &kind, r2});
-    gather_batched<BatchCollect, false>(cl, BatchCollect{&scalar, &kind, r2});
+    std::atomic<long> bad{0};
+    gather_batched(cl, BatchCollect{&simd, &kind, r2, nullptr, &bad});
+    gather_batched<BatchCollect, false>(cl, BatchCollect{&scalar, &kind, r2, nullptr, &bad});
+    CHECK(bad == 0);
     gather(cl, std::span<const Vec3d>(x), OffsetCollect{&offs, &kind});
     gather_pairs(cl, OffsetCollect{&per_pair, &kind}); // a per-pair kernel, batched driver
     std::size_t pairs = 0;
+    long missed = 0, extra = 0, not_antisymmetric = 0; // counted: one CHECK each at the end
     for (Index i = 0; i < x.size(); ++i) {
         // Bit for bit: SIMD and scalar candidate tests, and the per-pair driver's offsets mode.
         REQUIRE(simd[i] == scalar[i]);
@@ -90,30 +101,35 @@ void check_domain(const Domain& d, double radius) {
         // Brute force in double: every neighbour clearly inside is found, nothing clearly
         // outside is (the float separation is within about 1e-7 of a cell size: a pair within
         // 1e-5 of the radius may go either way).
-        std::multiset<Index> inner, outer, got;
-        test::for_each_image(d, x, i, [&](Index j, double r2) {
-            if (j == i || (kind[i] != 0 && kind[j] != 0))
-                return;
-            const double q = r2 / (radius * radius);
-            if (q < 1 - 1e-5)
-                inner.insert(j);
-            if (q < 1 + 1e-5)
-                outer.insert(j);
-        });
-        for (const auto& e : simd[i])
-            got.insert(std::get<0>(e));
-        CHECK(std::includes(got.begin(), got.end(), inner.begin(), inner.end()));
-        CHECK(std::includes(outer.begin(), outer.end(), got.begin(), got.end()));
+        if (i % test::kReferenceStride == 0) {
+            std::multiset<Index> inner, outer, got;
+            test::for_each_image(d, x, i, [&](Index j, double r2) {
+                if (j == i || (kind[i] != 0 && kind[j] != 0))
+                    return;
+                const double q = r2 / (radius * radius);
+                if (q < 1 - 1e-5)
+                    inner.insert(j);
+                if (q < 1 + 1e-5)
+                    outer.insert(j);
+            });
+            for (const auto& e : simd[i])
+                got.insert(std::get<0>(e));
+            missed += !std::includes(got.begin(), got.end(), inner.begin(), inner.end());
+            extra += !std::includes(outer.begin(), outer.end(), got.begin(), got.end());
+        }
         // Antisymmetric to the last bit: j sees i at exactly -dx.
         for (const auto& [j, dx, dy, dz, q] : simd[i]) {
             if (kind[j] != 0 && kind[i] != 0)
                 continue;
             const Entry back{i, -dx, -dy, -dz, q};
             if (kind[j] == 0 || kind[i] == 0)
-                CHECK(simd[j].count(back) >= 1);
+                not_antisymmetric += simd[j].count(back) == 0;
         }
         pairs += simd[i].size();
     }
+    CHECK(missed == 0);
+    CHECK(extra == 0);
+    CHECK(not_antisymmetric == 0);
     CHECK(pairs > x.size() * 10);
 }
 
@@ -149,13 +165,15 @@ TEST_CASE("gather_batched hands a long neighbour list over in padded pieces") {
     cl.build(g, x, kind);
     Seen seen(x.size());
     std::vector<int> calls(x.size(), 0);
-    BatchCollect k{&seen, &kind, float(radius * radius)};
-    k.calls = &calls;
+    std::atomic<long> bad{0};
+    BatchCollect k{&seen, &kind, float(radius * radius), &calls, &bad};
     gather_batched(cl, k);
-    for (Index i = 0; i < x.size(); ++i) {
-        CHECK(seen[i].size() == x.size() - 1);
-        CHECK(calls[i] == (int(x.size()) - 1 + NeighborBatch::kCap - 1) / NeighborBatch::kCap);
-    }
+    CHECK(bad == 0);
+    long wrong = 0;
+    for (Index i = 0; i < x.size(); ++i)
+        wrong += seen[i].size() != x.size() - 1 ||
+                 calls[i] != (int(x.size()) - 1 + NeighborBatch::kCap - 1) / NeighborBatch::kCap;
+    CHECK(wrong == 0);
 }
 
 TEST_CASE("SPH terms on batches match a double evaluation of the same sums") {
