@@ -45,8 +45,8 @@ public:
     /// Reads the sph module's parameters (dp, h, ...) in configure().
     std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
-        return "DBC walls: tanks (open or closed faces), boxes and terrain grids (.asc) on the dp "
-               "lattice, layers (default 2), density clamp";
+        return "DBC walls: tanks (open or closed faces), boxes, closed STL/OBJ meshes and terrain "
+               "grids (.asc) on the dp lattice, layers (default 2), density clamp";
     }
 
     void configure(Simulation& sim, Section root) override {
@@ -293,10 +293,10 @@ public:
         }
     }
 
-    /// Is x inside a box, beyond a tank's walled face (within its outer layers) or in a terrain
-    /// (below dp/2 over the top particle of its lattice column), or on the fluid side closer
-    /// than c to one of those surfaces? With c = dp/2 these are the fluid particles closer than
-    /// dp to where wall particles sit.
+    /// Is x inside a box or a mesh, beyond a tank's walled face (within its outer layers) or in a
+    /// terrain (below dp/2 over the top particle of its lattice column), or on the fluid side
+    /// closer than c to one of those surfaces? With c = dp/2 these are the fluid particles closer
+    /// than dp to where wall particles sit.
     bool solid(const Vec3d& x, double c) const {
         for (const auto& s : shapes_)
             if (solid(s, x, c))
