@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <limits>
 
 namespace sabo {
@@ -52,10 +53,13 @@ FieldId ParticleStore::id(const std::string& name) const {
 }
 
 void ParticleStore::check_room(double count, const std::string& what) const {
-    if (count > double(limit_) - double(n_))
-        throw Error(what + " would make " + std::to_string(static_cast<long long>(count)) +
-                    " particles, more than the case's limit of " + std::to_string(limit_) + " (" +
-                    limit_why_ + "): check sph.dp and the sizes of the fills and structures");
+    if (!(count <= double(limit_) - double(n_))) {
+        char n[32]; // %.4g: the count may be far beyond any integer type
+        std::snprintf(n, sizeof n, "%.4g", count);
+        throw Error(what + " would make " + n + " particles, more than the case's limit of " +
+                    std::to_string(limit_) + " (" + limit_why_ +
+                    "): check sph.dp and the sizes of the fills and structures");
+    }
 }
 
 Index ParticleStore::add(Kind kind, const Vec3d& position) {
