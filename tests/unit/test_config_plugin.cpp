@@ -1,20 +1,11 @@
 // Case-file errors name the key and line; --set overrides; plugins load with an ABI check.
+#include "error_of.hpp"
 #include "module/registry.hpp"
 
 #include <doctest/doctest.h>
 
 using namespace sabo;
-
-namespace {
-std::string error_of(auto&& f) {
-    try {
-        f();
-    } catch (const Error& e) {
-        return e.what();
-    }
-    return {};
-}
-} // namespace
+using test::error_of;
 
 TEST_CASE("config: unknown keys, wrong types and --set") {
     const std::string text = "[sph]\ndp = 0.02\ncoefh = \"big\"\n[fluid]\nrho0 = 1000\nrhoo = 3\n";

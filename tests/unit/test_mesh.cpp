@@ -1,7 +1,7 @@
 // Triangle meshes (engine/io/mesh.hpp): STL (ASCII, binary) and OBJ read the same solid; the
 // inside test samples a cube and a cylinder on the dp lattice with the counts their volumes
 // give; an open surface is refused.
-#include "core/error.hpp"
+#include "error_of.hpp"
 #include "io/mesh.hpp"
 
 #include <doctest/doctest.h>
@@ -137,40 +137,22 @@ TEST_CASE("mesh: a cylinder's lattice count is its volume / dp^3 within 2 %") {
 TEST_CASE("mesh: an open or empty surface, a malformed file") {
     auto t = cube(Vec3d(0, 0, 0), Vec3d(1, 1, 1));
     t.pop_back();
-    std::string err;
-    try {
-        TriMesh::from(t, "open.stl");
-    } catch (const Error& e) {
-        err = e.what();
-    }
-    CHECK(err.find("open.stl: the surface is not closed: 3 open edges") != std::string::npos);
+    CHECK(test::error_of([&] {
+              TriMesh::from(t, "open.stl");
+          }).find("open.stl: the surface is not closed: 3 open edges") != std::string::npos);
     {
         std::ofstream f(temp("bad.stl"));
         f << "solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 zero\n";
     }
-    try {
-        TriMesh::load(temp("bad.stl"));
-        err.clear();
-    } catch (const Error& e) {
-        err = e.what();
-    }
-    CHECK(err.find("'zero' is not a number") != std::string::npos);
+    CHECK(test::error_of([] { TriMesh::load(temp("bad.stl")); }).find("'zero' is not a number") !=
+          std::string::npos);
     {
         std::ofstream f(temp("bad.obj"));
         f << "v 0 0 0\nv 1 0 0\nf 1 2 7\n";
     }
-    try {
-        TriMesh::load(temp("bad.obj"));
-        err.clear();
-    } catch (const Error& e) {
-        err = e.what();
-    }
-    CHECK(err.find("bad.obj:3: vertex 7 is not defined") != std::string::npos);
-    try {
-        TriMesh::load(temp("missing.stl"));
-        err.clear();
-    } catch (const Error& e) {
-        err = e.what();
-    }
-    CHECK(err.find("cannot open") != std::string::npos);
+    CHECK(test::error_of([] {
+              TriMesh::load(temp("bad.obj"));
+          }).find("bad.obj:3: vertex 7 is not defined") != std::string::npos);
+    CHECK(test::error_of([] { TriMesh::load(temp("missing.stl")); }).find("cannot open") !=
+          std::string::npos);
 }
