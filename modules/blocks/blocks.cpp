@@ -170,6 +170,7 @@ public:
         if (viscous_) {
             eta2_ = sim_->param("hbp.eta2");
             viscous_walls_ = sim_->param("hbp.noslip_walls") != 0;
+            implicit_viscous_ = sim_->param("hbp.implicit") != 0;
         }
         velocity_ = sph_fields::velocity(d);
         rho_ = sph_fields::rho(d);
@@ -208,9 +209,25 @@ public:
                       .reads(field_res("rho"))
                       .reads(field_res("pressure"))
                       .writes(field_res("fluid_force"));
-        if (viscous_)
+        if (viscous_ && !implicit_viscous_)
             f.reads(field_res("viscosity"));
         f.body = [this](NodeContext& c) { fluid(c); };
+        if (implicit_viscous_) {
+            // The viscous reaction with the fluid's velocity from hbp.viscous_solve, after it.
+            viscous_velocity_ = d.field("viscous_velocity", {.type = FieldType::vec3f,
+                                                             .kinds = kind_bit(Kind::fluid),
+                                                             .sortable = false});
+            d.node("fluid_viscous", stage::kForces + 4)
+                .reads(struct_res("cell_list"))
+                .reads(field_res("position"))
+                .reads(field_res("kind"))
+                .reads(field_res("velocity"))
+                .reads(field_res("rho"))
+                .reads(field_res("viscosity"))
+                .reads(field_res("viscous_velocity"))
+                .writes(field_res("fluid_force"))
+                .body = [this](NodeContext& c) { fluid_viscous(c); };
+        }
 
         d.node("contacts", stage::kForces)
             .reads(struct_res("cell_list"))
@@ -844,6 +861,49 @@ private:
         void end(Index k, const Acc& a) const { force[k] = static_cast<float>(m.sph_.mass) * a; }
     };
 
+    /// blocks.fluid_viscous (implicit viscosity): minus the no-slip wall term that the implicit
+    /// solve gave fluid particle j from k, with j's solved velocity (viscous_velocity), added to
+    /// the pressure force blocks.fluid left in fluid_force.
+    struct FluidViscousKernel {
+        const BlocksModule& m;
+        std::span<const std::uint8_t> kind;
+        std::span<const Vec3f> vel, vvel;
+        std::span<const float> rho, eta;
+        std::span<Vec3f> force;
+        float support2;
+        using Acc = Vec3f;
+        static constexpr bool kCellOffsets = true;
+        bool active(Index i) const {
+            return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
+        }
+        bool fluid_only(Index) const { return true; }
+        void begin(Index, Acc& a) const { a.setZero(); }
+        void pair(Index k, Index j, const Vec3d&, double r2, Acc& a) const {
+            const float r2f = static_cast<float>(r2);
+            if (!(r2f < support2) || !(kind[k] == kBlock || m.viscous_walls_))
+                return;
+            const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
+            a -= morris_term(static_cast<float>(m.sph_.mass), eta[j], eta[j], rho[j], rho[k], Fw,
+                             r2f, static_cast<float>(m.eta2_),
+                             vvel[j] - ghost_velocity(vvel[j], vel[k]));
+        }
+        void end(Index k, const Acc& a) const { force[k] += static_cast<float>(m.sph_.mass) * a; }
+    };
+
+    void fluid_viscous(NodeContext& c) {
+        if (sys_->bodies.empty() && !wall_force_)
+            return;
+        FluidViscousKernel k{*this,
+                             c.read<std::uint8_t>(kind_),
+                             c.read<Vec3f>(velocity_),
+                             c.read<Vec3f>(viscous_velocity_),
+                             c.read<float>(rho_),
+                             c.read<float>(viscosity_),
+                             c.write<Vec3f>(fluid_force_),
+                             static_cast<float>(kernel_.support() * kernel_.support())};
+        gather_pairs(sim_->cells(), k);
+    }
+
     void fluid(NodeContext& c) {
         if (sys_->bodies.empty() && !wall_force_)
             return;
@@ -852,7 +912,8 @@ private:
                       c.read<Vec3f>(velocity_),
                       c.read<float>(rho_),
                       c.read<float>(pressure_),
-                      viscous_ ? c.read<float>(viscosity_) : std::span<const float>{},
+                      viscous_ && !implicit_viscous_ ? c.read<float>(viscosity_)
+                                                     : std::span<const float>{},
                       c.write<Vec3f>(fluid_force_),
                       static_cast<float>(kernel_.support() * kernel_.support())};
         gather_pairs(sim_->cells(), k);
@@ -1525,7 +1586,8 @@ private:
     Simulation* sim_ = nullptr;
     double dp_ = 0, h_ = 0, cfl_ = 0.2, eta2_ = 0;
     Vec3d gravity_ = Vec3d::Zero();
-    bool wall_force_ = false, viscous_ = false, viscous_walls_ = false;
+    bool wall_force_ = false, viscous_ = false, viscous_walls_ = false, implicit_viscous_ = false;
+    FieldId viscous_velocity_ = 0;
     SphParams sph_;
     WendlandC2 kernel_;
     SphConst sph_const_; ///< the pair constants of sph.forces (its pressure + viscosity terms)

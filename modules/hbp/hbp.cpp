@@ -1,14 +1,21 @@
 // The hbp module (PHYSICS.md §2 basal treatment, §3): Herschel-Bulkley-Papanastasiou viscous
-// forces with a Mohr-Coulomb yield stress. Two nodes:
+// forces with a Mohr-Coulomb yield stress. With viscous = "explicit" (the default), two nodes:
 //   hbp.strain_rate  velocity gradient (ghost velocities at walls), |gd|, eta per particle, and
 //                    the viscous time-step limit 0.125 h^2 / max(eta / rho);
 //   hbp.forces       the viscous acceleration (Morris form, or the stress divergence), accumulated
 //                    into accel like the other force nodes.
-// Enabled by a [fluid.rheology] table; without one the module adds nothing to the step.
+// With viscous = "implicit" (Morris form): hbp.strain_rate also fills the viscous system's rows
+// (viscous_solver.hpp) and sets no time-step limit; hbp.viscous_solve, after the explicit
+// forces are summed, solves (I - c A(eta)) v = v^base + c accel (c = dt/2 in the predictor, dt
+// in the corrector) and adds the viscous acceleration (v - v*)/c to accel, so the integrator
+// takes the implicit velocity. Enabled by a [fluid.rheology] table; without one the module adds
+// nothing to the step.
 #include "hbp/rheology.hpp"
+#include "hbp/viscous_solver.hpp"
 #include "sph/fields.hpp"
 
 #include "core/log.hpp"
+#include "io/output.hpp"
 #include "module/registry.hpp"
 #include "neighbor/kernel.hpp"
 #include "neighbor/pair_loop.hpp"
@@ -17,6 +24,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include <numbers>
+#include <sstream>
 
 namespace sabo {
 namespace {
@@ -83,6 +91,19 @@ public:
                                   "model = \"hbp\")");
         form_ = s.choice("form", {"morris", "stress"}, "morris") == "stress" ? Form::stress
                                                                              : Form::morris;
+        implicit_ = s.choice("viscous", {"explicit", "implicit"}, "explicit") == "implicit";
+        if (implicit_) {
+            if (form_ == Form::stress)
+                s.fail("viscous", "\"implicit\" solves the Morris form; with form = \"stress\" "
+                                  "use viscous = \"explicit\"");
+            tolerance_ = s.number(
+                "tolerance",
+                Range::gt(0).lt(1).because("relative residual ||b - M v|| / ||b|| of the solve"),
+                tolerance_);
+            max_iterations_ = static_cast<int>(s.integer(
+                "max_iterations", Range::ge(1).le(1e6).because("conjugate-gradient iterations"),
+                max_iterations_));
+        }
         Section b = root.table("boundary");
         const auto basal = b.choice("basal", {"noslip", "freeslip", "coulomb"}, "noslip");
         basal_ = basal == "noslip"     ? Basal::noslip
@@ -90,15 +111,24 @@ public:
                                        : Basal::coulomb;
         if (basal_ == Basal::coulomb) {
             mu_base_ = b.number("mu_base", Range::ge(0).because("basal friction coefficient"));
+            if (implicit_)
+                b.fail("basal", "\"coulomb\" caps the wall traction, which the implicit "
+                                "viscous solve does not do; use fluid.rheology.viscous = "
+                                "\"explicit\" or basal = \"noslip\" / \"freeslip\"");
         }
         h_ = sim.param("h");
+        dp_ = sim.param("dp");
         mass_ = sim.param("mass");
         kernel_ = WendlandC2(h_);
-        limit_ = &sim.add_dt_limit("viscous");
+        // The implicit solve takes the viscous term out of the time-step limit.
+        if (!implicit_)
+            limit_ = &sim.add_dt_limit("viscous");
         // For the blocks' fluid force (the reaction of the viscous term on block and wall
-        // particles): the Morris term's regularisation and whether walls are no-slip.
+        // particles): the Morris term's regularisation, whether walls are no-slip, and whether
+        // the fluid's velocity in it is the implicit solve's (field viscous_velocity).
         sim.set_param("hbp.eta2", 0.01 * h_ * h_);
         sim.set_param("hbp.noslip_walls", basal_ == Basal::noslip ? 1.0 : 0.0);
+        sim.set_param("hbp.implicit", implicit_ ? 1.0 : 0.0);
         sim_ = &sim;
     }
 
@@ -123,8 +153,11 @@ public:
                        .reads(field_res("velocity"))
                        .reads(field_res("rho"))
                        .writes(field_res("viscosity"))
-                       .writes(field_res("shear_rate"))
-                       .writes(global_res("dt_limit.viscous"));
+                       .writes(field_res("shear_rate"));
+        if (implicit_)
+            sr.writes(struct_res("hbp.viscous_system"));
+        else
+            sr.writes(global_res("dt_limit.viscous"));
         // Only a pressure-dependent yield stress waits for the EOS.
         if (r_.pressure_dependent())
             sr.reads(field_res("pressure"));
@@ -132,6 +165,10 @@ public:
             sr.writes(struct_res("hbp.stress"));
         sr.body = [this](NodeContext& c) { strain_rate(c); };
 
+        if (implicit_) {
+            declare_solve(d);
+            return;
+        }
         auto& f = d.node("forces", stage::kForces)
                       .reads(struct_res("cell_list"))
                       .reads(field_res("position"))
@@ -145,6 +182,32 @@ public:
         if (form_ == Form::stress)
             f.reads(struct_res("hbp.stress"));
         f.body = [this](NodeContext& c) { forces(c); };
+    }
+
+    /// hbp.viscous_solve: after the explicit forces are summed (it reads accel) and before the
+    /// CFL reduction and the integrator, which then see the viscous acceleration in accel.
+    void declare_solve(Declarations& d) {
+        viscous_velocity_ = d.field("viscous_velocity", {.type = FieldType::vec3f,
+                                                         .kinds = kind_bit(Kind::fluid),
+                                                         .sortable = false});
+        // The last solve's viscous acceleration: the next solve's initial guess. State, so that a
+        // resumed run starts its first solve from the same guess.
+        viscous_accel_ = d.field("viscous_accel", {.type = FieldType::vec3f,
+                                                   .kinds = kind_bit(Kind::fluid),
+                                                   .state = true});
+        velocity_n_ = d.field("velocity_n", {.type = FieldType::vec3f});
+        // The corrector's base velocity is v^n, which the predictor saves (velocity_n).
+        d.node("viscous_solve", stage::kForces + 3)
+            .reads(struct_res("hbp.viscous_system"))
+            .reads(field_res("kind"))
+            .reads(field_res("velocity"))
+            .reads(field_res("velocity_n"))
+            .reads(global_res("dt"))
+            .writes(field_res("accel"))
+            .writes(field_res("viscous_velocity"))
+            .writes(field_res("viscous_accel"))
+            .writes(struct_res("hbp.solver_stats"))
+            .body = [this](NodeContext& c) { solve(c); };
     }
 
     void initialize(Simulation& sim) override {
@@ -167,7 +230,7 @@ public:
 
     /// The first step starts from rest (|gd| = 0), where the viscosity is largest.
     double initial_dt(const Simulation& sim) const override {
-        if (!active_)
+        if (!active_ || implicit_)
             return Module::initial_dt(sim);
         const auto& st = sim.store();
         const auto kind = st.kinds();
@@ -192,6 +255,10 @@ public:
         io("capped_evals", m.capped_evals_);
         io("capped_steps", m.capped_steps_);
         io("max_eta", m.max_eta_);
+        if (m.implicit_) {
+            io("solver_total", m.solver_total_);
+            io("solver_interval", m.solver_interval_);
+        }
     }
     void save_state(const Simulation&, StateWriter& w) const override {
         carried(StateSave{w}, *this);
@@ -216,6 +283,22 @@ public:
         }
         if (basal_ == Basal::coulomb)
             t.insert("mu_base", mu_base_);
+        t.insert("viscous", implicit_ ? "implicit" : "explicit");
+        if (implicit_) {
+            const SolverStats& st = solver_total_;
+            t.insert("viscous_solver",
+                     toml::table{{"method", "Jacobi-preconditioned conjugate gradient"},
+                                 {"tolerance", tolerance_},
+                                 {"max_iterations", max_iterations_},
+                                 {"solves", st.solves},
+                                 {"iterations", st.iterations},
+                                 {"mean_iterations", st.mean()},
+                                 {"max_iterations_used", st.max_iterations},
+                                 {"max_residual", st.max_residual},
+                                 {"last_iterations", st.last_iterations},
+                                 {"last_residual", st.last_residual},
+                                 {"series", "viscous_solver.csv"}});
+        }
         if (std::isfinite(r_.eta_max)) {
             t.insert("eta_max", r_.eta_max);
             t.insert(
@@ -249,7 +332,22 @@ private:
     /// Free slip needs only fluid neighbours, unless blocks (always no-slip) are present.
     bool fluid_neighbours_only() const { return basal_ == Basal::freeslip && !has_blocks_; }
 
-    struct StrainKernel {
+    /// One entry of a viscous-system row while it is built: the neighbour's compact index and
+    /// the geometric factor g = -m F r^2 / (r^2 + eps^2).
+    struct RowEntry {
+        std::uint32_t col;
+        float g;
+    };
+    /// The strain-rate pass's sums for the implicit solve: the velocity gradient, and the no-slip
+    /// walls' sum_w g / rho_w and sum_w g v_w / rho_w (their ghost terms need only eta_i).
+    struct ImplicitAcc {
+        Mat3f grad;
+        float wall_g;
+        Vec3f wall_gv;
+        std::vector<RowEntry>* row;
+    };
+
+    template <bool Implicit> struct StrainKernel {
         const HbpModule& m;
         std::span<const std::uint8_t> kind;
         std::span<const Vec3f> vel;
@@ -257,31 +355,81 @@ private:
         std::span<float> eta, gd;
         std::span<Sym6> stress; ///< empty for the Morris form
         float support2;
-        using Acc = Mat3f;
+        ViscousSystem* sys = nullptr; ///< the rows to fill (implicit)
+        float eta2 = 0;
+        using Acc = std::conditional_t<Implicit, ImplicitAcc, Mat3f>;
+        static Mat3f& grad(Acc& a) {
+            if constexpr (Implicit)
+                return a.grad;
+            else
+                return a;
+        }
+        static const Mat3f& grad(const Acc& a) {
+            if constexpr (Implicit)
+                return a.grad;
+            else
+                return a;
+        }
         static constexpr bool kCellOffsets = true; ///< the separations of sph.forces
         bool active(Index i) const { return kind[i] == kFluid; }
         /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
         /// v_i (no contribution to the gradient).
         bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
-        void begin(Index, Acc& a) const { a.setZero(); }
+        void begin(Index, Acc& a) const {
+            grad(a).setZero();
+            if constexpr (Implicit) {
+                static thread_local std::vector<RowEntry> row;
+                row.clear();
+                a.row = &row;
+                a.wall_g = 0;
+                a.wall_gv.setZero();
+            }
+        }
         void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
             const float r2f = static_cast<float>(r2);
             if (r2f >= support2 || m.skips(kind[j]))
                 return;
             const bool fj = kind[j] == kFluid;
             // (grad v)_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij, grad_i W_ij = F r_ij
-            const float VjF =
-                static_cast<float>(m.mass_) / rho[j] * m.kernel_.grad_factor(std::sqrt(r2f));
-            add_gradient_term(a, VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i], dx.cast<float>());
+            const float F = m.kernel_.grad_factor(std::sqrt(r2f));
+            const float VjF = static_cast<float>(m.mass_) / rho[j] * F;
+            add_gradient_term(grad(a), VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i],
+                              dx.cast<float>());
+            if constexpr (Implicit) {
+                // The Morris pair factor without the viscosities: the same r2 from both sides,
+                // so g_ij = g_ji to the bit.
+                const float g = -static_cast<float>(m.mass_) * F * r2f / (r2f + eta2);
+                if (fj) {
+                    a.row->push_back({sys->compact[j], g});
+                } else {
+                    const float gw = g / rho[j];
+                    a.wall_g += gw;
+                    a.wall_gv += gw * vel[j];
+                }
+            }
         }
-        void end(Index i, const Acc& grad) const {
-            const float g = shear_rate(grad);
+        void end(Index i, const Acc& a) const {
+            const float g = shear_rate(grad(a));
             const double tau_y = m.r_.yield_stress(pres.empty() ? 0.0 : double(pres[i]));
             const float e = static_cast<float>(m.r_.viscosity(g, tau_y));
             gd[i] = g;
             eta[i] = e;
             if (!stress.empty())
-                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(grad));
+                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(grad(a)));
+            if constexpr (Implicit) {
+                // A wall's ghost term 2 k_iw (v_w - v_i) with k_iw = g_iw 2 eta_i / (rho_i rho_w).
+                const std::uint32_t r = sys->compact[i];
+                const double w = 4.0 * double(e) / double(rho[i]);
+                sys->kdiag[r] = w * double(a.wall_g);
+                sys->wall_rhs[r] = w * a.wall_gv.template cast<double>();
+                const auto n = static_cast<std::uint32_t>(a.row->size());
+                std::uint64_t at = 0;
+                if (sys->place(r, n, at))
+                    for (std::uint32_t k = 0; k < n; ++k) {
+                        sys->col[at + k] = (*a.row)[k].col;
+                        sys->coef[at + k] = (*a.row)[k].g;
+                    }
+            }
         }
     };
 
@@ -304,17 +452,35 @@ private:
         if (form_ == Form::stress && stress_.size() < n)
             stress_.resize(n); // grows only when the particle count grows (never in a run)
         const auto kind = c.read<std::uint8_t>(kind_);
-        StrainKernel k{
-            *this,
-            kind,
-            c.read<Vec3f>(velocity_),
-            c.read<float>(rho_),
-            r_.pressure_dependent() ? c.read<float>(pressure_) : std::span<const float>{},
-            c.write<float>(viscosity_),
-            c.write<float>(shear_rate_),
-            form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
-            static_cast<float>(kernel_.support() * kernel_.support())};
-        gather_pairs(sim_->cells(), k);
+        auto make = [&](auto implicit) {
+            return StrainKernel<decltype(implicit)::value>{
+                *this,
+                kind,
+                c.read<Vec3f>(velocity_),
+                c.read<float>(rho_),
+                r_.pressure_dependent() ? c.read<float>(pressure_) : std::span<const float>{},
+                c.write<float>(viscosity_),
+                c.write<float>(shear_rate_),
+                form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
+                static_cast<float>(kernel_.support() * kernel_.support()),
+                &sys_,
+                static_cast<float>(0.01 * h_ * h_)};
+        };
+        if (implicit_) {
+            start_rows(kind);
+            const auto k = make(std::true_type{});
+            gather_pairs(sim_->cells(), k);
+            if (sys_.entries() > sys_.col.size()) { // rows did not fit: grow, build again
+                const std::uint64_t need = sys_.entries() + sys_.entries() / 8;
+                sys_.col.resize(need);
+                sys_.coef.resize(need);
+                sys_.used = 0;
+                gather_pairs(sim_->cells(), k);
+            }
+            finish_rows(c.read<float>(viscosity_), c.read<float>(rho_));
+        } else {
+            gather_pairs(sim_->cells(), make(std::false_type{}));
+        }
 
         // Viscous limit and cap statistics, in a reduction whose result does not depend on
         // the partition (max with index tie-break, integer counts).
@@ -341,9 +507,12 @@ private:
                 return st;
             },
             Stats::join);
-        limit_->dt = s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
-        limit_->id = s.index < n ? c.store().get<ParticleId>(id_)[s.index]
-                                 : std::numeric_limits<std::uint64_t>::max();
+        if (limit_) {
+            limit_->dt =
+                s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
+            limit_->id = s.index < n ? std::as_const(c.store()).get<ParticleId>(id_)[s.index]
+                                     : std::numeric_limits<std::uint64_t>::max();
+        }
         fluid_evals_ += s.fluid;
         capped_evals_ += s.capped;
         capped_steps_ += s.capped > 0;
@@ -441,6 +610,134 @@ private:
                                           std::span<const Sym6>(stress_.data(), c.size()), accel,
                                           support2, eta2, mass});
     }
+
+    // --- implicit viscosity -------------------------------------------------------------------
+
+    /// Numbers the fluid particles and sizes the rows for this half-step's build.
+    void start_rows(std::span<const std::uint8_t> kind) {
+        ViscousSystem& s = sys_;
+        const std::size_t n = kind.size();
+        s.compact.assign(n, ViscousSystem::kNone);
+        s.particle.clear();
+        for (std::size_t i = 0; i < n; ++i)
+            if (kind[i] == kFluid) {
+                s.compact[i] = static_cast<std::uint32_t>(s.particle.size());
+                s.particle.push_back(static_cast<Index>(i));
+            }
+        const std::size_t rows = s.particle.size();
+        s.row_begin.resize(rows);
+        s.row_len.resize(rows);
+        s.kdiag.resize(rows);
+        s.wall_rhs.resize(rows);
+        s.used = 0;
+        if (s.col.empty()) {
+            // First build: room for the neighbours of a full kernel sphere and 20 % more; the
+            // rows grow (one more pass) if that is short.
+            const double per = 4.0 / 3.0 * std::numbers::pi * std::pow(kernel_.support() / dp_, 3);
+            const auto need = static_cast<std::size_t>(1.2 * per * double(rows)) + 64;
+            s.col.resize(need);
+            s.coef.resize(need);
+        }
+    }
+
+    /// The rows' coefficients k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) and the diagonal sums,
+    /// once every viscosity of the half-step is known.
+    void finish_rows(std::span<const float> eta, std::span<const float> rho) {
+        ViscousSystem& s = sys_;
+        viscous_detail::pfor(s.rows(), [&](std::size_t a) {
+            const Index i = s.particle[a];
+            const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
+            double sum = 0;
+            for (std::uint64_t e = e0; e < e1; ++e) {
+                const Index j = s.particle[s.col[e]];
+                const float k = s.coef[e] * (eta[i] + eta[j]) / (rho[i] * rho[j]);
+                s.coef[e] = k;
+                sum += double(k);
+            }
+            s.kdiag[a] += sum;
+        });
+    }
+
+    /// Counts of solves and iterations, the largest final residual, the last solve's figures.
+    struct SolverStats {
+        std::int64_t solves = 0, iterations = 0, max_iterations = 0, last_iterations = 0;
+        double max_residual = 0, last_residual = 0;
+        void add(const SolveResult& r) {
+            ++solves;
+            iterations += r.iterations;
+            max_iterations = std::max<std::int64_t>(max_iterations, r.iterations);
+            max_residual = std::max(max_residual, r.residual);
+            last_iterations = r.iterations;
+            last_residual = r.residual;
+        }
+        double mean() const { return solves ? double(iterations) / double(solves) : 0.0; }
+    };
+
+    /// hbp.viscous_solve: v* = v^base + c accel (the explicit update without viscosity), the
+    /// solve from the guess v* + c a_visc (the last solve's viscous acceleration), then accel +=
+    /// (v - v*) / c, which the integrator turns into v.
+    void solve(NodeContext& c) {
+        const bool pred = c.phase() == Phase::predictor;
+        const double cdt = (pred ? 0.5 : 1.0) * c.step().dt;
+        const auto vel = c.read<Vec3f>(velocity_);
+        const auto vel_n = c.read<Vec3f>(velocity_n_);
+        auto accel = c.write<Vec3f>(accel_);
+        auto vvel = c.write<Vec3f>(viscous_velocity_);
+        auto vacc = c.write<Vec3f>(viscous_accel_);
+        const ViscousSystem& s = sys_;
+        const std::size_t n = s.rows();
+        rhs_.resize(n);
+        x_.resize(n);
+        viscous_detail::pfor(n, [&](std::size_t a) {
+            const Index i = s.particle[a];
+            const Vec3f& base = pred ? vel[i] : vel_n[i];
+            rhs_[a] = base.cast<double>() + cdt * accel[i].cast<double>();
+            x_[a] = rhs_[a] + cdt * vacc[i].cast<double>();
+        });
+        const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_);
+        solver_total_.add(r);
+        solver_interval_.add(r);
+        if (!r.converged) {
+            std::ostringstream o;
+            o << "step " << c.step().step << " (t = " << c.step().time << " s, "
+              << phase_name(c.phase()) << "): the implicit viscous solve did not converge in "
+              << r.iterations << " iterations (relative residual " << r.residual
+              << ", fluid.rheology.tolerance " << tolerance_
+              << "); raise fluid.rheology.max_iterations or lower sph.cfl";
+            throw Error(o.str());
+        }
+        viscous_detail::pfor(n, [&](std::size_t a) {
+            const Index i = s.particle[a];
+            const Vec3f av = ((x_[a] - rhs_[a]) / cdt).cast<float>();
+            accel[i] += av;
+            vacc[i] = av;
+            vvel[i] = x_[a].cast<float>();
+        });
+    }
+
+    void sample(Simulation& sim) override {
+        if (!active_ || !implicit_)
+            return;
+        if (!csv_.is_open())
+            csv_ = CsvWriter(sim.out_dir() / "viscous_solver.csv",
+                             {"time_s", "solves", "mean_iterations", "max_iterations",
+                              "max_residual"},
+                             9, sim.resumed_at());
+        const SolverStats& s = solver_interval_;
+        csv_.row({sim.time(), double(s.solves), s.mean(), double(s.max_iterations),
+                  s.max_residual});
+        solver_interval_ = {};
+    }
+
+    bool implicit_ = false;
+    double tolerance_ = 1e-6;
+    int max_iterations_ = 500;
+    double dp_ = 1;
+    ViscousSystem sys_;
+    std::vector<Vec3d> rhs_, x_;
+    SolverStats solver_total_, solver_interval_;
+    CsvWriter csv_;
+    FieldId viscous_velocity_ = 0, viscous_accel_ = 0, velocity_n_ = 0;
 
     bool active_ = true; // `sabo modules` (no case) lists the nodes
     Rheology r_;

@@ -1,0 +1,173 @@
+// The implicit viscous step (PHYSICS.md §3, "Implicit viscosity"): the linear system
+// (I - c A(eta)) v = v* of the Morris viscous operator with the viscosities held fixed (Picard),
+// and its Jacobi-preconditioned conjugate gradient. The operator is kept as one sparse row per
+// fluid particle (its fluid neighbours and one float coefficient each), filled by the strain-rate
+// pass that finds those neighbours anyway: a product then reads 8 B per pair instead of running a
+// neighbour search, which would cost a whole SPH pass per iteration. Header-only, so that the
+// unit tests solve exactly what the hbp module does.
+//
+// Row a (a fluid particle, in compact numbering) holds, for each fluid neighbour b, the Morris
+// coefficient k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) with the geometric factor
+// g_ab = -m F r^2 / (r^2 + eps^2) >= 0, so the explicit viscous acceleration is
+// sum_b k_ab (v_b - v_a) + sum_w 2 k_aw (v_w - v_a) over fluid neighbours b and no-slip walls w
+// (ghost velocity 2 v_w - v_a). k_ab = k_ba to the bit (every operation is commutative), so the
+// matrix M = I + c (diag(kdiag) - K) is symmetric positive definite for c > 0.
+#pragma once
+#include "core/types.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+#include <tbb/partitioner.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace sabo {
+
+/// The system of one half-step. compact[i] numbers the fluid particles (kNone for the others);
+/// row a's entries are col/coef[row_begin[a] .. row_begin[a] + row_len[a]).
+struct ViscousSystem {
+    static constexpr std::uint32_t kNone = 0xffffffffu;
+    std::vector<std::uint32_t> compact;  ///< particle index -> compact index or kNone
+    std::vector<Index> particle;         ///< compact index -> particle index
+    std::vector<std::uint64_t> row_begin;
+    std::vector<std::uint32_t> row_len;
+    std::vector<std::uint32_t> col; ///< compact index of the neighbour
+    std::vector<float> coef;        ///< g_ab while the rows are built, then k_ab
+    std::vector<double> kdiag;      ///< sum_b k_ab + sum_w 2 k_aw
+    std::vector<Vec3d> wall_rhs;    ///< sum_w 2 k_aw v_w
+    std::atomic<std::uint64_t> used{0}; ///< entries placed (may exceed col.size(): see place)
+
+    std::size_t rows() const { return particle.size(); }
+    std::uint64_t entries() const { return used.load(std::memory_order_relaxed); }
+
+    /// Reserves n entries of row a in the shared arrays (any thread); false if they do not fit
+    /// (the build is then repeated with room for entries()).
+    bool place(std::uint32_t a, std::uint32_t n, std::uint64_t& offset) {
+        offset = used.fetch_add(n, std::memory_order_relaxed);
+        row_begin[a] = offset;
+        row_len[a] = n;
+        return offset + n <= col.size();
+    }
+};
+
+/// What one solve did.
+struct SolveResult {
+    int iterations = 0;
+    double residual = 0; ///< ||b - M x|| / ||b|| at the end (0 when b = 0)
+    bool converged = false;
+};
+
+namespace viscous_detail {
+constexpr std::size_t kGrain = 512; ///< fixed chunks: the reductions' order is thread-count free
+
+/// Deterministic parallel sum of f(a) over [0, n): the split tree depends on n and kGrain only.
+template <class F> double dsum(std::size_t n, F&& f) {
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double s) {
+            for (std::size_t a = r.begin(); a < r.end(); ++a)
+                s += f(a);
+            return s;
+        },
+        [](double x, double y) { return x + y; }, tbb::simple_partitioner{});
+}
+template <class F> void pfor(std::size_t n, F&& f) {
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n, kGrain),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t a = r.begin(); a < r.end(); ++a)
+                f(a);
+        },
+        tbb::simple_partitioner{});
+}
+} // namespace viscous_detail
+
+/// Solves (diag(1 + c kdiag) - c K) x = b + c wall_rhs for x (x holds the initial guess) with
+/// a Jacobi-preconditioned conjugate gradient (the preconditioner is the diagonal: the Morris
+/// operator is isotropic, so its 3x3 diagonal blocks are multiples of I and block Jacobi is
+/// Jacobi). Converged when ||r|| <= tol ||rhs||. Bitwise the same for any thread count.
+inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::vector<Vec3d>& b,
+                                 std::vector<Vec3d>& x, double tol, int max_iterations) {
+    using namespace viscous_detail;
+    const std::size_t n = s.rows();
+    std::vector<Vec3d> r(n), p(n), q(n);
+    std::vector<double> d(n);
+    auto row_product = [&](std::size_t a, const std::vector<Vec3d>& v) {
+        Vec3d off = Vec3d::Zero();
+        const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
+        for (std::uint64_t e = e0; e < e1; ++e)
+            off += double(s.coef[e]) * v[s.col[e]];
+        return Vec3d(d[a] * v[a] - c * off);
+    };
+    // rhs, r = rhs - M x, z = r / d, p = z.
+    const double bb = dsum(n, [&](std::size_t a) {
+        d[a] = 1.0 + c * s.kdiag[a];
+        const Vec3d rhs = b[a] + c * s.wall_rhs[a];
+        q[a] = rhs; // q holds the right-hand side until the first product
+        return rhs.squaredNorm();
+    });
+    SolveResult res;
+    if (bb == 0) {
+        std::fill(x.begin(), x.end(), Vec3d::Zero());
+        res.converged = true;
+        return res;
+    }
+    const double bnorm = std::sqrt(bb);
+    double rr = 0;
+    double rz = 0;
+    rr = dsum(n, [&](std::size_t a) {
+        r[a] = q[a] - row_product(a, x);
+        return r[a].squaredNorm();
+    });
+    rz = dsum(n, [&](std::size_t a) {
+        p[a] = r[a] / d[a];
+        return r[a].dot(p[a]);
+    });
+    for (;;) {
+        res.residual = std::sqrt(rr) / bnorm;
+        if (!std::isfinite(res.residual))
+            return res; // not converged
+        if (res.residual <= tol) {
+            res.converged = true;
+            return res;
+        }
+        if (res.iterations >= max_iterations)
+            return res;
+        ++res.iterations;
+        const double pq = dsum(n, [&](std::size_t a) {
+            q[a] = row_product(a, p);
+            return p[a].dot(q[a]);
+        });
+        const double alpha = rz / pq;
+        // Two sums of one pass: r.r and r.z, in the same fixed chunks.
+        struct Two {
+            double rr = 0, rz = 0;
+        };
+        const Two t = tbb::parallel_deterministic_reduce(
+            tbb::blocked_range<std::size_t>(0, n, kGrain), Two{},
+            [&](const tbb::blocked_range<std::size_t>& rg, Two acc) {
+                for (std::size_t a = rg.begin(); a < rg.end(); ++a) {
+                    x[a] += alpha * p[a];
+                    r[a] -= alpha * q[a];
+                    acc.rr += r[a].squaredNorm();
+                    acc.rz += r[a].squaredNorm() / d[a];
+                }
+                return acc;
+            },
+            [](Two u, const Two& v) {
+                u.rr += v.rr;
+                u.rz += v.rz;
+                return u;
+            },
+            tbb::simple_partitioner{});
+        rr = t.rr;
+        const double beta = t.rz / rz;
+        rz = t.rz;
+        pfor(n, [&](std::size_t a) { p[a] = r[a] / d[a] + beta * p[a]; });
+    }
+}
+
+} // namespace sabo
