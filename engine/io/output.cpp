@@ -76,8 +76,13 @@ CsvWriter::CsvWriter(const std::filesystem::path& path, const std::vector<std::s
         if (!std::getline(in, line) || line != header)
             throw Error(path.string() + ": its columns are not this run's; cannot resume it");
         kept = line + "\n";
-        // Rows are in time order; the first past the checkpoint's time ends what is kept.
-        const double limit = *resume_time * (1 + 1e-12) + 1e-300;
+        // Rows are in time order; the first past the checkpoint's time ends what is kept. The
+        // time column is printed with `digits` digits, so the checkpoint's time is compared as
+        // printed: a row sampled in the checkpoint's own step can read up to half a unit in the
+        // last digit later than the exact time, and must be kept (its sample is not repeated).
+        char printed[32];
+        std::snprintf(printed, sizeof printed, "%.*g", digits_, *resume_time);
+        const double limit = std::strtod(printed, nullptr);
         while (std::getline(in, line)) {
             char* end = nullptr;
             const double t = std::strtod(line.c_str(), &end);

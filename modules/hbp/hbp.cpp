@@ -297,6 +297,9 @@ public:
                                  {"max_residual", st.max_residual},
                                  {"last_iterations", st.last_iterations},
                                  {"last_residual", st.last_residual},
+                                 {"neighbours_per_row",
+                                  sys_.rows() ? double(sys_.entries()) / double(sys_.rows()) : 0.0},
+
                                  {"series", "viscous_solver.csv"}});
         }
         if (std::isfinite(r_.eta_max)) {
@@ -470,8 +473,13 @@ private:
             start_rows(kind);
             const auto k = make(std::true_type{});
             gather_pairs(sim_->cells(), k);
-            if (sys_.entries() > sys_.col.size()) { // rows did not fit: grow, build again
+            if (sys_.entries() > sys_.col.size()) {
+                // The rows did not fit: room for them and 1/8 more (the neighbour count grows
+                // with compression), then build again. The old arrays go first, so the peak is
+                // the new size alone.
                 const std::uint64_t need = sys_.entries() + sys_.entries() / 8;
+                std::vector<std::uint32_t>().swap(sys_.col);
+                std::vector<float>().swap(sys_.coef);
                 sys_.col.resize(need);
                 sys_.coef.resize(need);
                 sys_.used = 0;
@@ -631,10 +639,11 @@ private:
         s.wall_rhs.resize(rows);
         s.used = 0;
         if (s.col.empty()) {
-            // First build: room for the neighbours of a full kernel sphere and 20 % more; the
-            // rows grow (one more pass) if that is short.
+            // First build: room for 60 % of a full kernel sphere of fluid neighbours a row; a
+            // run whose rows need more (a deep fluid) grows them once to what they use (one
+            // more pass in its first step), so the arrays hold what is used and 1/8 more.
             const double per = 4.0 / 3.0 * std::numbers::pi * std::pow(kernel_.support() / dp_, 3);
-            const auto need = static_cast<std::size_t>(1.2 * per * double(rows)) + 64;
+            const auto need = static_cast<std::size_t>(0.6 * per * double(rows)) + 64;
             s.col.resize(need);
             s.coef.resize(need);
         }

@@ -40,6 +40,15 @@ attempt("coulomb_no_mu", rheo.replace("tau_y = 10.0", "tau_y = 10.0\neta_max = 5
         r"coulomb_no_mu\.toml:\d+: key 'boundary\.mu_base' .*required", ["--set", "boundary.basal=coulomb"])
 attempt("newtonian_with_m", rheo.replace('"bingham"', '"newtonian"').replace("tau_y = 10.0", "m = 10.0"),
         r"newtonian_with_m\.toml:\d+: unknown key 'fluid\.rheology\.m'")
+# Implicit viscosity solves the Morris form without a Coulomb base; its keys belong to it.
+newt = rheo.replace('"bingham"', '"newtonian"').replace("tau_y = 10.0\n", "")
+attempt("implicit_stress", newt, r"key 'fluid\.rheology\.viscous' .*Morris form",
+        ["--set", "fluid.rheology.viscous=implicit", "--set", "fluid.rheology.form=stress"])
+attempt("implicit_coulomb", newt, r"key 'boundary\.basal' .*implicit",
+        ["--set", "fluid.rheology.viscous=implicit", "--set", "boundary.basal=coulomb",
+         "--set", "boundary.mu_base=0.3"])
+attempt("explicit_tolerance", newt, r"unknown key 'fluid\.rheology\.tolerance'",
+        ["--set", "fluid.rheology.tolerance=1e-5"])
 # Structures (blocks): material range, geometry outside the domain or overlapping walls or
 # each other, a split finer than the particles.
 blk = open(case("floating_block")).read()

@@ -1,7 +1,8 @@
 """Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1 and 2 threads,
 and with the graph and the staged executor; so does the debris column with the hbp module
-(pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms), and a rigid
-block in water (fluid force, contacts with the floor, with and without an HBP fluid), bonded
+(pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms; implicit
+viscosity, also on 3 threads), and a rigid block in water (fluid force, contacts with the floor,
+with and without an HBP fluid, explicit and implicit), bonded
 blocks without fluid through their first breaks (the cantilever) and with water striking them,
 both also with the DEM sub-cycle.
 The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
@@ -22,6 +23,11 @@ debris = ["run", case("debris_collapse"), "--steps", "150", "--quiet", "--set", 
           "--set", "case.output_interval=0.005", "--set", "boundary.basal=coulomb",
           "--set", "boundary.mu_base=0.4"]
 stress = ["--set", "fluid.rheology.form=stress"]
+# Implicit viscosity: the column with a no-slip base (the solve refuses the Coulomb one); its
+# CG's sums run in fixed chunks, so 3 threads (oversubscribed here) give the same bits too.
+debris_implicit = ["run", case("debris_collapse"), "--steps", "150", "--quiet",
+                   "--set", "sph.dp=0.04", "--set", "case.output_interval=0.005",
+                   "--set", "fluid.rheology.viscous=implicit"]
 # Blocks: the closed tank with gravity and the block started 1 cm above the floor, 300 steps:
 # it sinks through the water and strikes the floor (contacts) at about 0.05 s. With an HBP fluid
 # for 100 steps: the viscous reaction on the block.
@@ -34,6 +40,8 @@ blocks_hbp = blocks_base + ["--steps", "100", "--set",
                        'case.modules=["sph","boundary","hbp","symplectic","blocks","cfl"]',
                        "--set", "fluid.rheology.model=hbp", "--set", "fluid.rheology.K=0.01",
                        "--set", "fluid.rheology.tau_y=5.0", "--set", "fluid.rheology.m=10.0"]
+# With implicit viscosity: the block's viscous reaction from the solved velocity.
+blocks_hbp_implicit = blocks_hbp + ["--set", "fluid.rheology.viscous=implicit"]
 # Bonds: the cantilever column to past its first breaks at about 0.21 s (6,000 steps of a few
 # hundred particles); the bonded column moved next to the water so the surge strikes it within
 # the 300 steps.
@@ -51,6 +59,11 @@ for label, args, extra in (
         ("hbp_t2_staged", debris, ["--threads", "2", "--executor", "staged"]),
         ("hbps_t1_graph", debris + stress, ["--threads", "1"]),
         ("hbps_t2_graph", debris + stress, ["--threads", "2"]),
+        ("hbpi_t1_graph", debris_implicit, ["--threads", "1"]),
+        ("hbpi_t3_graph", debris_implicit, ["--threads", "3"]),
+        ("hbpi_t2_staged", debris_implicit, ["--threads", "2", "--executor", "staged"]),
+        ("blkhi_t1_graph", blocks_hbp_implicit, ["--threads", "1"]),
+        ("blkhi_t2_staged", blocks_hbp_implicit, ["--threads", "2", "--executor", "staged"]),
         ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
         ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
         ("blkh_t1_graph", blocks_hbp, ["--threads", "1"]),
@@ -78,6 +91,8 @@ import glob
 for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
                      ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
                      ("hbps_t1_graph", ("hbps_t2_graph",)),
+                     ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t2_staged")),
+                     ("blkhi_t1_graph", ("blkhi_t2_staged",)),
                      ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged")),
                      ("blkh_t1_graph", ("blkh_t2_graph",)),
                      ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),

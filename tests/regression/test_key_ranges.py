@@ -20,6 +20,8 @@ os.makedirs(tmp, exist_ok=True)
 tank = open(case("still_tank")).read()
 rheo = (tank + '\n[fluid.rheology]\nmodel = "hbp"\nK = 1.0\nm = 100.0\n'
         '\n[boundary]\nbasal = "coulomb"\nmu_base = 0.3\n')
+# The implicit viscous solve's keys (it refuses the Coulomb base).
+rheo_implicit = tank + '\n[fluid.rheology]\nmodel = "hbp"\nK = 1.0\nm = 100.0\nviscous = "implicit"\n'
 bonded = open(case("bonded_column")).read()
 cantilever = open(os.path.join(ROOT, "cases", "bonded_column", "cantilever.toml")).read()
 dambreak = open(case("dambreak")).read()
@@ -100,6 +102,8 @@ BAD = [
     (rheo, "[fluid.rheology]", "phi_deg", "90.0", "in [0, 90)"),
     (rheo, "[fluid.rheology]", "lambda_p", "2.0", "in [0, 1]"),
     (rheo, "[fluid.rheology]", "eta_max", "0.0", "> 0"),
+    (rheo_implicit, "[fluid.rheology]", "tolerance", "1.0", "in (0, 1)"),
+    (rheo_implicit, "[fluid.rheology]", "max_iterations", "0", "in [1, 1e+06]"),
     (rheo, "[boundary]", "mu_base", "-0.1", ">= 0"),
     (dambreak, "[boundary]", "layers", "0", "in [1, 20]"),
     (tank, "[[boundary.tank]]", "layers", "25", "in [1, 20]"),

@@ -1,6 +1,8 @@
 // The implicit viscous solve (modules/hbp/viscous_solver.hpp): its conjugate gradient against a
 // dense Cholesky solve of the same system, its result independent of the thread count, and
 // one implicit step of a lattice against the continuum's exact decay of a shear wave.
+// Deliberate break tried: scaling the off-diagonal part of the product by 0.9 in
+// solve_viscous (an operator the CG does not solve) fails the Cholesky and the shear-wave cases.
 #include "hbp/viscous_solver.hpp"
 #include "neighbor/kernel.hpp"
 
