@@ -214,9 +214,9 @@ public:
         f.body = [this](NodeContext& c) { fluid(c); };
         if (implicit_viscous_) {
             // The viscous reaction with the fluid's velocity from hbp.viscous_solve, after it.
-            viscous_velocity_ = d.field("viscous_velocity", {.type = FieldType::vec3f,
-                                                             .kinds = kind_bit(Kind::fluid),
-                                                             .sortable = false});
+            viscous_velocity_ = d.field(
+                "viscous_velocity",
+                {.type = FieldType::vec3f, .kinds = kind_bit(Kind::fluid), .sortable = false});
             d.node("fluid_viscous", stage::kForces + 4)
                 .reads(struct_res("cell_list"))
                 .reads(field_res("position"))

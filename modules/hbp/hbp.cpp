@@ -187,14 +187,14 @@ public:
     /// hbp.viscous_solve: after the explicit forces are summed (it reads accel) and before the
     /// CFL reduction and the integrator, which then see the viscous acceleration in accel.
     void declare_solve(Declarations& d) {
-        viscous_velocity_ = d.field("viscous_velocity", {.type = FieldType::vec3f,
-                                                         .kinds = kind_bit(Kind::fluid),
-                                                         .sortable = false});
+        viscous_velocity_ =
+            d.field("viscous_velocity",
+                    {.type = FieldType::vec3f, .kinds = kind_bit(Kind::fluid), .sortable = false});
         // The last solve's viscous acceleration: the next solve's initial guess. State, so that a
         // resumed run starts its first solve from the same guess.
-        viscous_accel_ = d.field("viscous_accel", {.type = FieldType::vec3f,
-                                                   .kinds = kind_bit(Kind::fluid),
-                                                   .state = true});
+        viscous_accel_ =
+            d.field("viscous_accel",
+                    {.type = FieldType::vec3f, .kinds = kind_bit(Kind::fluid), .state = true});
         velocity_n_ = d.field("velocity_n", {.type = FieldType::vec3f});
         // The corrector's base velocity is v^n, which the predictor saves (velocity_n).
         d.node("viscous_solve", stage::kForces + 3)
@@ -728,13 +728,13 @@ private:
         if (!active_ || !implicit_)
             return;
         if (!csv_.is_open())
-            csv_ = CsvWriter(sim.out_dir() / "viscous_solver.csv",
-                             {"time_s", "solves", "mean_iterations", "max_iterations",
-                              "max_residual"},
-                             9, sim.resumed_at());
+            csv_ =
+                CsvWriter(sim.out_dir() / "viscous_solver.csv",
+                          {"time_s", "solves", "mean_iterations", "max_iterations", "max_residual"},
+                          9, sim.resumed_at());
         const SolverStats& s = solver_interval_;
-        csv_.row({sim.time(), double(s.solves), s.mean(), double(s.max_iterations),
-                  s.max_residual});
+        csv_.row(
+            {sim.time(), double(s.solves), s.mean(), double(s.max_iterations), s.max_residual});
         solver_interval_ = {};
     }
 

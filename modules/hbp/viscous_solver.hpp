@@ -30,14 +30,14 @@ namespace sabo {
 /// row a's entries are col/coef[row_begin[a] .. row_begin[a] + row_len[a]).
 struct ViscousSystem {
     static constexpr std::uint32_t kNone = 0xffffffffu;
-    std::vector<std::uint32_t> compact;  ///< particle index -> compact index or kNone
-    std::vector<Index> particle;         ///< compact index -> particle index
+    std::vector<std::uint32_t> compact; ///< particle index -> compact index or kNone
+    std::vector<Index> particle;        ///< compact index -> particle index
     std::vector<std::uint64_t> row_begin;
     std::vector<std::uint32_t> row_len;
-    std::vector<std::uint32_t> col; ///< compact index of the neighbour
-    std::vector<float> coef;        ///< g_ab while the rows are built, then k_ab
-    std::vector<double> kdiag;      ///< sum_b k_ab + sum_w 2 k_aw
-    std::vector<Vec3d> wall_rhs;    ///< sum_w 2 k_aw v_w
+    std::vector<std::uint32_t> col;     ///< compact index of the neighbour
+    std::vector<float> coef;            ///< g_ab while the rows are built, then k_ab
+    std::vector<double> kdiag;          ///< sum_b k_ab + sum_w 2 k_aw
+    std::vector<Vec3d> wall_rhs;        ///< sum_w 2 k_aw v_w
     std::atomic<std::uint64_t> used{0}; ///< entries placed (may exceed col.size(): see place)
 
     std::size_t rows() const { return particle.size(); }

@@ -176,8 +176,7 @@ TEST_CASE("viscous solve: one backward-Euler step of a shear wave on a periodic 
                             const double r2 = dp * dp * (di * di + dj * dj + dk * dk);
                             if (r2 == 0 || r2 >= 4 * h * h)
                                 continue;
-                            const double g =
-                                -m * W.grad_factor(std::sqrt(r2)) * r2 / (r2 + eps2);
+                            const double g = -m * W.grad_factor(std::sqrt(r2)) * r2 / (r2 + eps2);
                             const float kab = float(g * 2 * eta / (rho * rho));
                             s.col.push_back(std::uint32_t(idx(i + di, j + dj, k + dk)));
                             s.coef.push_back(kab);
