@@ -99,13 +99,21 @@ void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
             if (cl.cell_begin(c) == cl.cell_end(c))
                 continue;
             const int na = cl.adjacent(c, adj);
+            // Idle walls: with no fluid in any adjacent cell, a particle that sees only fluid
+            // neighbours has none, so its pass is its begin and end alone: the same bits as the
+            // empty candidate search it skips (the valley's terrain far from the flow).
+            bool fluid_near = false;
+            for (int n = 0; n < na; ++n)
+                fluid_near |= adj[n].f > adj[n].b;
             for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
                 const Index i = order[a];
                 if (!k.active(i))
                     continue;
                 typename Kernel::Acc acc;
                 k.begin(i, acc);
-                body(scratch, i, a, k.fluid_only(i), adj, na, acc);
+                const bool fluid_only = k.fluid_only(i);
+                if (fluid_near || !fluid_only)
+                    body(scratch, i, a, fluid_only, adj, na, acc);
                 k.end(i, acc);
             }
         }
