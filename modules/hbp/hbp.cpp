@@ -299,7 +299,6 @@ public:
                                  {"last_residual", st.last_residual},
                                  {"neighbours_per_row",
                                   sys_.rows() ? double(sys_.entries()) / double(sys_.rows()) : 0.0},
-
                                  {"series", "viscous_solver.csv"}});
         }
         if (std::isfinite(r_.eta_max)) {
