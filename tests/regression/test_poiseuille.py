@@ -55,6 +55,25 @@ def last_snapshot(d):
     return sorted(glob.glob(os.path.join(d, "particles_*.h5")))[-1]
 
 
+def check_plug(label, d, dp, threshold):
+    """The plug of the last snapshot: the fluid layers whose mean shear rate is below
+    `threshold`. There must be one (a run without a plug fails), its edge within 2 dp of
+    tau_y / G."""
+    with h5py.File(last_snapshot(d)) as f:
+        kind = f["kind"][:]
+        zf = f["position"][:, 2][kind == 0]
+        gd = f["shear_rate"][:][kind == 0]
+    nl = int(round(2 * H / dp))
+    layers = np.round((zf + H) / dp - 0.5).astype(int)
+    zc = (np.arange(nl) + 0.5) * dp - H
+    mean_gd = np.array([gd[layers == k].mean() for k in range(nl)])
+    plug = np.abs(zc[mean_gd < threshold])
+    half = plug.max() + 0.5 * dp if len(plug) else float("nan")
+    c.check(len(plug) > 0 and abs(half - TAU_Y / G) <= 2 * dp,
+            f"{label}: a plug ({len(plug)} of {nl} layers), half-width {half:.4f} m within 2 dp "
+            f"of tau_y / G = {TAU_Y / G:.4f} m")
+
+
 c = Checks()
 
 # --- Newtonian, H/dp = 20: steady and transient -------------------------------------------
@@ -152,18 +171,7 @@ for label, _, columns, _ in runs:
         c.check(e <= 0.03, f"{label} at t = {t[-1]:.2f} s vs {col}: L2 error {100 * e:.2f} % <= 3 %")
     # Plug: the fluid layers whose mean shear rate is below 1 1/s (the ideal law reaches 1 1/s
     # 1e-3 m = 0.2 dp outside its yield surface y0 = tau_y / G).
-    with h5py.File(last_snapshot(dirs[label])) as f:
-        kind = f["kind"][:]
-        zf = f["position"][:, 2][kind == 0]
-        gd = f["shear_rate"][:][kind == 0]
-    layers = np.round((zf + H) / dp - 0.5).astype(int)
-    zc = (np.arange(20) + 0.5) * dp - H
-    mean_gd = np.array([gd[layers == k].mean() for k in range(20)])
-    plug = np.abs(zc[mean_gd < 1.0])
-    half = plug.max() + 0.5 * dp if len(plug) else 0.0
-    y0 = TAU_Y / G
-    c.check(abs(half - y0) <= 2 * dp,
-            f"{label}: plug half-width {half:.4f} m within 2 dp of tau_y / G = {y0:.4f} m")
+    check_plug(label, dirs[label], dp, 1.0)
 
 # --- implicit viscosity ---------------------------------------------------------------------
 K3, DP20 = 3.0, 0.0025
@@ -248,19 +256,7 @@ for label, n, m in (("implicit_bingham", 1.0, 100.0), ("implicit_hb", 1.5, 10.0)
     # surface, ((G 0.2 dp) / K)^(1/n) (1 1/s at K = 1, n = 1, as above; the regularised law
     # shears its plug at (G y) / (K + m tau_y) <= 0.1 1/s). There must be one, and its edge
     # within 2 dp of tau_y / G.
-    threshold = (G * 0.2 * DP20 / K3) ** (1 / n)
-    with h5py.File(last_snapshot(imp_dirs[label])) as f:
-        kind = f["kind"][:]
-        zf = f["position"][:, 2][kind == 0]
-        gd = f["shear_rate"][:][kind == 0]
-    layers = np.round((zf + H) / DP20 - 0.5).astype(int)
-    zc = (np.arange(40) + 0.5) * DP20 - H
-    mean_gd = np.array([gd[layers == k].mean() for k in range(40)])
-    plug = np.abs(zc[mean_gd < threshold])
-    half = plug.max() + 0.5 * DP20 if len(plug) else float("nan")
-    c.check(len(plug) > 0 and abs(half - TAU_Y / G) <= 2 * DP20,
-            f"{label}: a plug ({len(plug)} of 40 layers), half-width {half:.4f} m within 2 dp of "
-            f"tau_y / G = {TAU_Y / G:.4f} m")
+    check_plug(label, imp_dirs[label], DP20, (G * 0.2 * DP20 / K3) ** (1 / n))
 implicit_summary("implicit_1e4", 1e4 / RHO0)
 t, z, u = read_profile(imp_dirs["implicit_1e4"])
 us = G * (H ** 2 - z ** 2) / (2 * 1e4)
