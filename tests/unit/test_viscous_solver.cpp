@@ -12,6 +12,7 @@
 #include <tbb/task_arena.h>
 
 #include <cmath>
+#include <numbers>
 #include <random>
 
 using namespace sabo;
