@@ -702,7 +702,7 @@ private:
             rhs_[a] = base.cast<double>() + cdt * accel[i].cast<double>();
             x_[a] = rhs_[a] + cdt * vacc[i].cast<double>();
         });
-        const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_);
+        const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_, work_);
         solver_total_.add(r);
         solver_interval_.add(r);
         if (!r.converged) {
@@ -743,6 +743,7 @@ private:
     double dp_ = 1;
     ViscousSystem sys_;
     std::vector<Vec3d> rhs_, x_;
+    SolverWork work_;
     SolverStats solver_total_, solver_interval_;
     CsvWriter csv_;
     FieldId viscous_velocity_ = 0, viscous_accel_ = 0, velocity_n_ = 0;

@@ -53,6 +53,13 @@ struct ViscousSystem {
     }
 };
 
+/// The conjugate gradient's vectors, kept between solves by the caller: a solve then neither
+/// allocates nor touches fresh pages (about 100 B per row).
+struct SolverWork {
+    std::vector<Vec3d> r, p, q;
+    std::vector<double> d;
+};
+
 /// What one solve did.
 struct SolveResult {
     int iterations = 0;
@@ -90,11 +97,17 @@ template <class F> void pfor(std::size_t n, F&& f) {
 /// operator is isotropic, so its 3x3 diagonal blocks are multiples of I and block Jacobi is
 /// Jacobi). Converged when ||r|| <= tol ||rhs||. Bitwise the same for any thread count.
 inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::vector<Vec3d>& b,
-                                 std::vector<Vec3d>& x, double tol, int max_iterations) {
+                                 std::vector<Vec3d>& x, double tol, int max_iterations,
+                                 SolverWork& work) {
     using namespace viscous_detail;
     const std::size_t n = s.rows();
-    std::vector<Vec3d> r(n), p(n), q(n);
-    std::vector<double> d(n);
+    // Every entry below is written before it is read: no clearing.
+    work.r.resize(n);
+    work.p.resize(n);
+    work.q.resize(n);
+    work.d.resize(n);
+    std::vector<Vec3d>&r = work.r, &p = work.p, &q = work.q;
+    std::vector<double>& d = work.d;
     auto row_product = [&](std::size_t a, const std::vector<Vec3d>& v) {
         Vec3d off = Vec3d::Zero();
         const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
@@ -168,6 +181,13 @@ inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::ve
         rz = t.rz;
         pfor(n, [&](std::size_t a) { p[a] = r[a] / d[a] + beta * p[a]; });
     }
+}
+
+/// The same with vectors of its own (tests, single solves).
+inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::vector<Vec3d>& b,
+                                 std::vector<Vec3d>& x, double tol, int max_iterations) {
+    SolverWork work;
+    return solve_viscous(s, c, b, x, tol, max_iterations, work);
 }
 
 } // namespace sabo
