@@ -63,6 +63,11 @@ struct NeighborBatch {
     Part part[2];
 };
 
+/// The sum of a kernel's lane-wise partial sums, in a fixed order.
+inline float lane_sum(const float (&v)[NeighborBatch::kLanes]) {
+    return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+}
+
 namespace pair_loop_detail {
 
 /// Squared distance from a particle (offset o in its cell) to an adjacent cell's box, a little

@@ -10,6 +10,7 @@
 // in the corrector) and adds the viscous acceleration (v - v*)/c to accel, so the integrator
 // takes the implicit velocity. Enabled by a [fluid.rheology] table; without one the module adds
 // nothing to the step.
+#include "hbp/hbp_batch.hpp"
 #include "hbp/rheology.hpp"
 #include "hbp/viscous_solver.hpp"
 #include "sph/fields.hpp"
@@ -120,6 +121,7 @@ public:
         dp_ = sim.param("dp");
         mass_ = sim.param("mass");
         kernel_ = WendlandC2(h_);
+        consts_ = HbpConst(mass_, h_, kernel_);
         // The implicit solve takes the viscous term out of the time-step limit.
         if (!implicit_)
             limit_ = &sim.add_dt_limit("viscous");
@@ -321,34 +323,45 @@ private:
         return kNames[static_cast<int>(r_.model)];
     }
 
-    /// Neighbour j's velocity as particle i sees it: fluid as is, walls (boundary or block
-    /// particles) by the ghost velocity 2 v_wall - v_i of the no-slip treatment.
-    static Vec3f seen_velocity(bool j_fluid, const Vec3f& vi, const Vec3f& vj) {
-        return j_fluid ? vj : ghost_velocity(vi, vj);
-    }
-    /// The basal treatment applies to walls (boundary particles); rigid blocks are always
-    /// no-slip, so that their viscous force has an exact reaction (blocks.fluid).
-    bool skips(std::uint8_t kind_j) const {
-        return basal_ == Basal::freeslip && kind_j == static_cast<std::uint8_t>(Kind::boundary);
-    }
     /// Free slip needs only fluid neighbours, unless blocks (always no-slip) are present.
     bool fluid_neighbours_only() const { return basal_ == Basal::freeslip && !has_blocks_; }
 
-    /// One entry of a viscous-system row while it is built: the neighbour's compact index and
-    /// the geometric factor g = -m F r^2 / (r^2 + eps^2).
-    struct RowEntry {
-        std::uint32_t col;
-        float g;
-    };
-    /// The strain-rate pass's sums for the implicit solve: the velocity gradient, and the no-slip
-    /// walls' sum_w g / rho_w and sum_w g v_w / rho_w (their ghost terms need only eta_i).
-    struct ImplicitAcc {
-        Mat3f grad;
-        float wall_g;
-        Vec3f wall_gv;
-        std::vector<RowEntry>* row;
+    /// A viscous-system row while it is built: the neighbours' compact indices and the
+    /// geometric factors g = -m F r^2 / (r^2 + eps^2).
+    struct RowBuffer {
+        std::vector<std::uint32_t> col;
+        std::vector<float> g;
+        std::size_t n = 0;
+        /// Room for `more` entries after the n already there.
+        void reserve_more(std::size_t more) {
+            if (col.size() < n + more) {
+                col.resize(2 * (n + more));
+                g.resize(2 * (n + more));
+            }
+        }
     };
 
+    /// The neighbour state and the wall kinds the pair terms need (hbp_batch.hpp).
+    HbpNeighbours neighbours(std::span<const std::uint8_t> kind, std::span<const Vec3f> vel,
+                             std::span<const float> rho) const {
+        return {.vel = reinterpret_cast<const float*>(vel.data()),
+                .rho = rho.data(),
+                .kind = kind.data()};
+    }
+    /// Walls (boundary and block particles) show the fluid the no-slip ghost velocity
+    /// 2 v_wall - v_i. The basal treatment applies to boundary particles only (free slip drops
+    /// them); rigid blocks are always no-slip, so that their viscous force has an exact reaction
+    /// (blocks.fluid).
+    WallKinds wall_kinds() const {
+        WallKinds w;
+        if (basal_ == Basal::freeslip)
+            w.skip = static_cast<std::uint8_t>(Kind::boundary);
+        w.block = static_cast<std::uint8_t>(Kind::block);
+        return w;
+    }
+
+    /// hbp.strain_rate on the batched driver: the velocity gradient (strain_batch), |gd| and eta;
+    /// with Implicit also the viscous system's row of i and its walls' ghost terms.
     template <bool Implicit> struct StrainKernel {
         const HbpModule& m;
         std::span<const std::uint8_t> kind;
@@ -358,79 +371,70 @@ private:
         std::span<Sym6> stress; ///< empty for the Morris form
         float support2;
         ViscousSystem* sys = nullptr; ///< the rows to fill (implicit)
-        float eta2 = 0;
-        using Acc = std::conditional_t<Implicit, ImplicitAcc, Mat3f>;
-        static Mat3f& grad(Acc& a) {
-            if constexpr (Implicit)
-                return a.grad;
-            else
-                return a;
-        }
-        static const Mat3f& grad(const Acc& a) {
-            if constexpr (Implicit)
-                return a.grad;
-            else
-                return a;
-        }
-        static constexpr bool kCellOffsets = true; ///< the separations of sph.forces
+        HbpNeighbours nb;
+        WallKinds wk;
+        struct Acc {
+            StrainLanes lanes;
+            RowBuffer* row = nullptr;
+        };
         bool active(Index i) const { return kind[i] == kFluid; }
         /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
         /// v_i (no contribution to the gradient).
         bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
+        float radius2() const { return support2; }
         void begin(Index, Acc& a) const {
-            grad(a).setZero();
+            a.lanes.clear();
             if constexpr (Implicit) {
-                static thread_local std::vector<RowEntry> row;
-                row.clear();
+                static thread_local RowBuffer row;
+                row.n = 0;
                 a.row = &row;
-                a.wall_g = 0;
-                a.wall_gv.setZero();
             }
         }
-        void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
-            const float r2f = static_cast<float>(r2);
-            if (r2f >= support2 || m.skips(kind[j]))
+        void batch(Index i, Acc& a, const NeighborBatch::Part& part, int which) const {
+            const Vec3f& v = vel[i];
+            const HbpSelf si{v.x(), v.y(), v.z(), rho[i], 0.0f, 0.0f};
+            if (which == 1) {
+                if (wk.skip != 0xff)
+                    strain_batch<true, Implicit, true>(m.consts_, si, part, nb, wk, a.lanes);
+                else
+                    strain_batch<true, Implicit>(m.consts_, si, part, nb, wk, a.lanes);
                 return;
-            const bool fj = kind[j] == kFluid;
-            // (grad v)_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij, grad_i W_ij = F r_ij
-            const float F = m.kernel_.grad_factor(std::sqrt(r2f));
-            const float VjF = static_cast<float>(m.mass_) / rho[j] * F;
-            add_gradient_term(grad(a), VjF, seen_velocity(fj, vel[i], vel[j]) - vel[i],
-                              dx.cast<float>());
+            }
             if constexpr (Implicit) {
-                // The Morris pair factor without the viscosities: the same r2 from both sides,
-                // so g_ij = g_ji to the bit.
-                const float g = -static_cast<float>(m.mass_) * F * r2f / (r2f + eta2);
-                if (fj) {
-                    a.row->push_back({sys->compact[j], g});
-                } else {
-                    const float gw = g / rho[j];
-                    a.wall_g += gw;
-                    a.wall_gv += gw * vel[j];
-                }
+                RowBuffer& row = *a.row;
+                row.reserve_more(part.n);
+                strain_batch<false, true>(m.consts_, si, part, nb, wk, a.lanes,
+                                          row.g.data() + row.n, sys->compact.data(),
+                                          row.col.data() + row.n);
+                int n = part.n; // the padding (j = i) ends the part
+                while (n > 0 && part.j[n - 1] == i)
+                    --n;
+                row.n += static_cast<std::size_t>(n);
+            } else {
+                strain_batch<false, false>(m.consts_, si, part, nb, wk, a.lanes);
             }
         }
         void end(Index i, const Acc& a) const {
-            const float g = shear_rate(grad(a));
+            const Mat3f G = a.lanes.grad();
+            const float g = shear_rate(G);
             const double tau_y = m.r_.yield_stress(pres.empty() ? 0.0 : double(pres[i]));
             const float e = static_cast<float>(m.r_.viscosity(g, tau_y));
             gd[i] = g;
             eta[i] = e;
             if (!stress.empty())
-                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(grad(a)));
+                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(G));
             if constexpr (Implicit) {
                 // A wall's ghost term 2 k_iw (v_w - v_i) with k_iw = g_iw 2 eta_i / (rho_i rho_w).
                 const std::uint32_t r = sys->compact[i];
                 const double w = 4.0 * double(e) / double(rho[i]);
-                sys->kdiag[r] = w * double(a.wall_g);
-                sys->wall_rhs[r] = w * a.wall_gv.template cast<double>();
-                const auto n = static_cast<std::uint32_t>(a.row->size());
+                sys->kdiag[r] = w * double(a.lanes.wall_g());
+                sys->wall_rhs[r] = w * a.lanes.wall_gv().template cast<double>();
+                const auto n = static_cast<std::uint32_t>(a.row->n);
                 std::uint64_t at = 0;
-                if (sys->place(r, n, at))
-                    for (std::uint32_t k = 0; k < n; ++k) {
-                        sys->col[at + k] = (*a.row)[k].col;
-                        sys->coef[at + k] = (*a.row)[k].g;
-                    }
+                if (sys->place(r, n, at)) {
+                    std::copy_n(a.row->col.data(), n, sys->col.data() + at);
+                    std::copy_n(a.row->g.data(), n, sys->coef.data() + at);
+                }
             }
         }
     };
@@ -454,24 +458,27 @@ private:
         if (form_ == Form::stress && stress_.size() < n)
             stress_.resize(n); // grows only when the particle count grows (never in a run)
         const auto kind = c.read<std::uint8_t>(kind_);
+        const auto vel = c.read<Vec3f>(velocity_);
+        const auto rho_in = c.read<float>(rho_);
         auto make = [&](auto implicit) {
             return StrainKernel<decltype(implicit)::value>{
                 *this,
                 kind,
-                c.read<Vec3f>(velocity_),
-                c.read<float>(rho_),
+                vel,
+                rho_in,
                 r_.pressure_dependent() ? c.read<float>(pressure_) : std::span<const float>{},
                 c.write<float>(viscosity_),
                 c.write<float>(shear_rate_),
                 form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
                 static_cast<float>(kernel_.support() * kernel_.support()),
                 &sys_,
-                static_cast<float>(0.01 * h_ * h_)};
+                neighbours(kind, vel, rho_in),
+                wall_kinds()};
         };
         if (implicit_) {
             start_rows(kind);
             const auto k = make(std::true_type{});
-            gather_pairs(sim_->cells(), k);
+            gather_batched(sim_->cells(), k);
             if (sys_.entries() > sys_.col.size()) {
                 // The rows did not fit: room for them and 1/8 more (the neighbour count grows
                 // with compression), then build again. The old arrays go first, so the peak is
@@ -482,11 +489,11 @@ private:
                 sys_.col.resize(need);
                 sys_.coef.resize(need);
                 sys_.used = 0;
-                gather_pairs(sim_->cells(), k);
+                gather_batched(sim_->cells(), k);
             }
-            finish_rows(c.read<float>(viscosity_), c.read<float>(rho_));
+            finish_rows(c.read<float>(viscosity_), rho_in);
         } else {
-            gather_pairs(sim_->cells(), make(std::false_type{}));
+            gather_batched(sim_->cells(), make(std::false_type{}));
         }
 
         // Viscous limit and cap statistics, in a reduction whose result does not depend on
@@ -526,11 +533,9 @@ private:
         max_eta_ = std::max(max_eta_, s.eta);
     }
 
-    /// Viscous acceleration of fluid particle i; wall terms are kept apart for the Coulomb base.
-    struct ForceAcc {
-        Vec3f visc, wall, wall_normal;
-    };
-
+    /// hbp.forces on the batched driver (force_batch): the viscous acceleration of fluid
+    /// particle i; with the Coulomb base the boundary walls' traction is capped at mu_base times
+    /// their normal force.
     template <Form F> struct ForceKernel {
         const HbpModule& m;
         std::span<const std::uint8_t> kind;
@@ -538,52 +543,44 @@ private:
         std::span<const float> rho, pres, eta;
         std::span<const Sym6> stress;
         std::span<Vec3f> accel;
-        float support2, eta2, mass;
-        using Acc = ForceAcc;
-        /// The separations of sph.forces, and of blocks.fluid's mirror of the wall term.
-        static constexpr bool kCellOffsets = true;
+        float support2;
+        HbpNeighbours nb;
+        WallKinds wk;
+        using Acc = ForceLanes;
         bool active(Index i) const { return kind[i] == kFluid; }
         bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
-        void begin(Index, Acc& a) const { a = {Vec3f::Zero(), Vec3f::Zero(), Vec3f::Zero()}; }
-        void pair(Index i, Index j, const Vec3d& dx, double r2, Acc& a) const {
-            const float r2f = static_cast<float>(r2);
-            if (r2f >= support2 || m.skips(kind[j]))
-                return;
-            const bool fj = kind[j] == kFluid;
-            const bool block_j = kind[j] == static_cast<std::uint8_t>(Kind::block);
-            const float Fw = m.kernel_.grad_factor(std::sqrt(r2f)); // grad_i W_ij = Fw r_ij
-            Vec3f f;
-            if (F == Form::morris || !fj) {
-                // m_j (eta_i + eta_j) / (rho_i rho_j) (r_ij . grad W) / (r^2 + eta^2) v_ij;
-                // a wall neighbour carries eta_i and the ghost velocity. The stress form uses
-                // this term for walls as well: the no-slip traction comes from the ghost
-                // velocity (continuing the fluid's stress into the wall instead would miss the
-                // stress rise towards the wall and overestimate the flow by 5 % at H/dp = 10).
-                f = morris_term(mass, eta[i], fj ? eta[j] : eta[i], rho[i], rho[j], Fw, r2f, eta2,
-                                vel[i] - seen_velocity(fj, vel[i], vel[j]));
-            } else {
-                // m_j (tau_i / rho_i^2 + tau_j / rho_j^2) . grad W between fluid particles.
-                f = stress_term(mass, stress[i], stress[j], rho[i], rho[j], Fw, dx.cast<float>());
-            }
-            if (fj || block_j) {
-                a.visc += f; // blocks: no-slip, outside the basal treatment
-            } else {
-                a.wall += f;
-                // The wall's pressure force on i, from compressed pairs only: tension gives no
-                // friction.
-                if (m.basal_ == Basal::coulomb && pres[i] + pres[j] > 0)
-                    a.wall_normal -=
-                        (mass * (pres[i] + pres[j]) / (rho[i] * rho[j]) * Fw) * dx.cast<float>();
-            }
+        float radius2() const { return support2; }
+        void begin(Index, Acc& a) const { a.clear(); }
+        void batch(Index i, Acc& a, const NeighborBatch::Part& part, int which) const {
+            const Vec3f& v = vel[i];
+            const HbpSelf si{v.x(),
+                             v.y(),
+                             v.z(),
+                             rho[i],
+                             eta[i],
+                             pres.empty() ? 0.0f : pres[i],
+                             stress.empty() ? nullptr : stress[i].c};
+            constexpr bool kStress = F == Form::stress;
+            const HbpConst& c = m.consts_;
+            if (which == 0)
+                force_batch<false, kStress, false>(c, si, part, nb, wk, a);
+            else if (m.basal_ == Basal::coulomb)
+                force_batch<true, kStress, true>(c, si, part, nb, wk, a);
+            else if (wk.skip != 0xff)
+                force_batch<true, kStress, false, true>(c, si, part, nb, wk, a);
+            else
+                force_batch<true, kStress, false>(c, si, part, nb, wk, a);
         }
         void end(Index i, const Acc& a) const {
-            Vec3f wall = a.wall;
+            const Vec3f visc = ForceLanes::sum(a.visc);
+            Vec3f wall = ForceLanes::sum(a.wall);
             if (m.basal_ == Basal::coulomb) {
                 // Coulomb base: the tangential wall traction is at most mu_base times the
                 // normal one; the fluid slips over the base beyond that.
-                const float pn = a.wall_normal.norm();
+                const Vec3f wn = ForceLanes::sum(a.wn);
+                const float pn = wn.norm();
                 if (pn > 0) {
-                    const Vec3f nrm = a.wall_normal / pn;
+                    const Vec3f nrm = wn / pn;
                     const Vec3f normal = nrm.dot(wall) * nrm;
                     const Vec3f tang = wall - normal;
                     const float t = tang.norm();
@@ -593,14 +590,12 @@ private:
                     wall.setZero(); // no contact pressure, no friction
                 }
             }
-            accel[i] += a.visc + wall;
+            accel[i] += visc + wall;
         }
     };
 
     void forces(NodeContext& c) {
-        auto run = [&](auto kernel) { gather_pairs(sim_->cells(), kernel); };
         const float support2 = static_cast<float>(kernel_.support() * kernel_.support());
-        const float eta2 = static_cast<float>(0.01 * h_ * h_);
         const auto kind = c.read<std::uint8_t>(kind_);
         const auto vel = c.read<Vec3f>(velocity_);
         const auto rho = c.read<float>(rho_);
@@ -608,14 +603,22 @@ private:
             basal_ == Basal::coulomb ? c.read<float>(pressure_) : std::span<const float>{};
         const auto eta = c.read<float>(viscosity_);
         auto accel = c.accum<Vec3f>(accel_);
-        const float mass = static_cast<float>(mass_);
+        HbpNeighbours nb = neighbours(kind, vel, rho);
+        nb.eta = eta.data();
+        nb.p = pres.data();
+        static_assert(sizeof(Sym6) == 6 * sizeof(float));
+        const std::span<const Sym6> stress =
+            form_ == Form::stress ? std::span<const Sym6>(stress_.data(), c.size())
+                                  : std::span<const Sym6>{};
+        nb.stress = stress.empty() ? nullptr : stress.front().c;
         if (form_ == Form::morris)
-            run(ForceKernel<Form::morris>{
-                *this, kind, vel, rho, pres, eta, {}, accel, support2, eta2, mass});
+            gather_batched(sim_->cells(), ForceKernel<Form::morris>{*this, kind, vel, rho, pres,
+                                                                    eta, stress, accel, support2,
+                                                                    nb, wall_kinds()});
         else
-            run(ForceKernel<Form::stress>{*this, kind, vel, rho, pres, eta,
-                                          std::span<const Sym6>(stress_.data(), c.size()), accel,
-                                          support2, eta2, mass});
+            gather_batched(sim_->cells(), ForceKernel<Form::stress>{*this, kind, vel, rho, pres,
+                                                                    eta, stress, accel, support2,
+                                                                    nb, wall_kinds()});
     }
 
     // --- implicit viscosity -------------------------------------------------------------------
@@ -755,6 +758,7 @@ private:
     bool has_blocks_ = false;
     double mu_base_ = 0, h_ = 1, mass_ = 1;
     WendlandC2 kernel_;
+    HbpConst consts_;
     Simulation* sim_ = nullptr;
     DtLimit* limit_ = nullptr;
     std::vector<Sym6> stress_;

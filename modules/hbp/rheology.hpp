@@ -93,10 +93,14 @@ inline Vec3f ghost_velocity(const Vec3f& vi, const Vec3f& v_wall) {
 
 /// Morris viscous acceleration on i from j: m_j (eta_i + eta_j) / (rho_i rho_j)
 /// (r_ij . grad_i W_ij) / (r^2 + eps^2) v_ij, with r_ij . grad_i W_ij = F r^2. Antisymmetric in
-/// i, j to the last bit.
+/// i, j to the last bit. morris_factor is the scalar in front of v_ij.
+inline float morris_factor(float mj, float eta_i, float eta_j, float rho_i, float rho_j, float F,
+                           float r2, float eps2) {
+    return mj * (eta_i + eta_j) / (rho_i * rho_j) * F * r2 / (r2 + eps2);
+}
 inline Vec3f morris_term(float mj, float eta_i, float eta_j, float rho_i, float rho_j, float F,
                          float r2, float eps2, const Vec3f& vij) {
-    return (mj * (eta_i + eta_j) / (rho_i * rho_j) * F * r2 / (r2 + eps2)) * vij;
+    return morris_factor(mj, eta_i, eta_j, rho_i, rho_j, F, r2, eps2) * vij;
 }
 
 /// Symmetric tensor stored as its 6 distinct components (xx, yy, zz, xy, xz, yz).

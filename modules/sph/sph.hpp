@@ -95,9 +95,7 @@ struct SphLanes {
         for (int l = 0; l < L; ++l)
             ax[l] = ay[l] = az[l] = drho[l] = cv[l] = 0.0f;
     }
-    static float sum(const float (&v)[L]) {
-        return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
-    }
+    static float sum(const float (&v)[L]) { return lane_sum(v); }
     SphPairTerms reduce() const {
         SphPairTerms t;
         t.accel = Vec3f(sum(ax), sum(ay), sum(az));
