@@ -117,17 +117,6 @@ public:
         std::swap(data_, other.data_);
         std::swap(capacity_, other.capacity_);
     }
-    /// Drops spare capacity (after set-up, when the particle count is known).
-    void shrink_to_fit() {
-        if (capacity_ == size_)
-            return;
-        Buffer next = allocate(size_ * element_size());
-        if (size_ > 0)
-            std::memcpy(next.get(), data_.get(), size_ * element_size());
-        data_ = std::move(next);
-        capacity_ = size_;
-    }
-
 private:
     struct Free {
         void operator()(std::byte* p) const { ::operator delete[](p, std::align_val_t{64}); }

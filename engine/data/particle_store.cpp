@@ -141,9 +141,7 @@ void ParticleStore::drop_unconsumed() {
             f.set_unstored();
 }
 
-void ParticleStore::shrink_to_fit() {
-    for (auto& f : fields_)
-        f.shrink_to_fit();
+void ParticleStore::release_scratch() {
     scratch_ = {};
 }
 

@@ -63,8 +63,10 @@ public:
     void check_room(double count, const std::string& what) const;
     /// Bytes per particle of the stored fields.
     std::size_t bytes_per_particle() const;
-    /// Drops every field's spare capacity and the sort's scratch (after set-up).
-    void shrink_to_fit();
+    /// Drops the sort's scratch (after set-up). The fields keep their spare capacity: it is
+    /// never written (only new values are zeroed), so it holds no memory pages, while a copy to
+    /// an exact size would need the old and the new array at once.
+    void release_scratch();
     /// Bytes held by all fields (for memory estimates).
     std::size_t bytes() const;
     /// Changes whenever particle indices change (add, permute): a module that keeps index

@@ -75,9 +75,11 @@ inline hid_t native(FieldType t) {
 /// Creates and writes a rows x comps dataset (rank 1 when comps is 1) of scalar type `type`
 /// under `loc`: chunked, with a Fletcher32 checksum per chunk (a read of a damaged chunk
 /// fails), without object timestamps (identical inputs give byte-identical files). Every call
-/// is checked; a failure throws naming `file` and the dataset.
+/// is checked; a failure throws naming `file` and the dataset. With a fill (SnapshotArray's),
+/// the values come from it, one chunk at a time, instead of from data.
 void write_dataset(hid_t loc, const std::string& name, FieldType type, std::size_t rows,
-                   std::size_t comps, const void* data, const std::string& file);
+                   std::size_t comps, const void* data, const std::string& file,
+                   const std::function<void(std::size_t, std::size_t, std::byte*)>* fill = nullptr);
 /// Writes a scalar double attribute.
 void write_attribute(hid_t loc, const std::string& name, double v, const std::string& file);
 

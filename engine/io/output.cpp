@@ -175,25 +175,47 @@ const ScalarType& scalar_type(FieldType t) {
 }
 
 void write_dataset(hid_t loc, const std::string& name, FieldType type, std::size_t rows,
-                   std::size_t comps, const void* data, const std::string& file) {
+                   std::size_t comps, const void* data, const std::string& file,
+                   const std::function<void(std::size_t, std::size_t, std::byte*)>* fill) {
     hsize_t dims[2] = {rows, comps};
     const int rank = comps == 1 ? 1 : 2;
     Id sp(H5Screate_simple(rank, dims, nullptr), H5Sclose, "H5Screate_simple failed");
     Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "H5Pcreate failed");
     if (H5Pset_obj_track_times(dcpl, false) < 0)
         throw Error("H5Pset_obj_track_times failed");
+    // Chunks of about 256 KiB (whole rows): the write's buffers (a chunk of ours, a chunk of
+    // the checksum filter's) stay small beside the particle fields (with 1 MiB chunks they
+    // raised the benchmark dam break's peak by 2 MB). An empty dataset stays contiguous (it has
+    // no data to checksum, and a chunk may not exceed a fixed zero extent).
+    const std::size_t row_bytes = comps * H5Tget_size(native(type));
+    const std::size_t chunk_rows = std::clamp<std::size_t>((1u << 18) / row_bytes, 1, rows);
     if (rows > 0) {
-        // Chunks of about 1 MiB (whole rows); an empty dataset stays contiguous (it has no
-        // data to checksum, and a chunk may not exceed a fixed zero extent).
-        const std::size_t row_bytes = comps * H5Tget_size(native(type));
-        hsize_t chunk[2] = {std::clamp<hsize_t>((1u << 20) / row_bytes, 1, rows), comps};
+        hsize_t chunk[2] = {chunk_rows, comps};
         if (H5Pset_chunk(dcpl, rank, chunk) < 0 || H5Pset_fletcher32(dcpl) < 0)
             throw Error(file + ": cannot set the chunking and checksum of dataset " + name);
     }
     Id ds(H5Dcreate2(loc, name.c_str(), native(type), sp, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
           file + ": cannot create dataset " + name);
-    if (rows > 0 && H5Dwrite(ds, native(type), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
-        throw Error(file + ": cannot write dataset " + name + " (disk full?)");
+    if (rows == 0)
+        return;
+    if (!fill || !*fill) {
+        if (H5Dwrite(ds, native(type), H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+            throw Error(file + ": cannot write dataset " + name + " (disk full?)");
+        return;
+    }
+    // From fill(), one chunk at a time: each chunk is written (and checksummed) once, and the
+    // only buffer is one chunk.
+    std::vector<std::byte> buf(chunk_rows * row_bytes);
+    for (std::size_t r0 = 0; r0 < rows; r0 += chunk_rows) {
+        const std::size_t n = std::min(chunk_rows, rows - r0);
+        (*fill)(r0, n, buf.data());
+        hsize_t start[2] = {r0, 0}, count[2] = {n, comps};
+        Id mem(H5Screate_simple(rank, count, nullptr), H5Sclose, "H5Screate_simple failed");
+        if (H5Sselect_hyperslab(sp, H5S_SELECT_SET, start, nullptr, count, nullptr) < 0)
+            throw Error("H5Sselect_hyperslab failed");
+        if (H5Dwrite(ds, native(type), mem, sp, H5P_DEFAULT, buf.data()) < 0)
+            throw Error(file + ": cannot write dataset " + name + " (disk full?)");
+    }
 }
 
 void write_attribute(hid_t loc, const std::string& name, double v, const std::string& file) {
@@ -229,6 +251,11 @@ void SnapshotWriter::submit(Snapshot s) {
         std::rethrow_exception(error_);
     queue_.push_back(std::move(s));
     cv_.notify_all();
+}
+
+void SnapshotWriter::write_now(const Snapshot& s) {
+    flush(); // the queued snapshots first: the index keeps the order of the times
+    write(s);
 }
 
 void SnapshotWriter::flush() {
@@ -269,7 +296,7 @@ void write_h5_arrays(const std::filesystem::path& path, double time,
     h5::write_file(path, [&](hid_t file, const std::string& tmp) {
         h5::write_attribute(file, "time", time, tmp);
         for (const auto& a : arrays)
-            h5::write_dataset(file, a.name, a.type, a.rows, a.comps, a.data.data(), tmp);
+            h5::write_dataset(file, a.name, a.type, a.rows, a.comps, a.data.data(), tmp, &a.fill);
     });
 }
 

@@ -10,6 +10,7 @@
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -47,12 +48,18 @@ private:
     int digits_ = 9;
 };
 
-/// One array of a snapshot: rows x comps values of `type`, owned bytes.
+/// One array of a snapshot (or of any HDF5 file of arrays): rows x comps values of `type` in the
+/// file. The values are either `data` (owned bytes of `type`) or, when `fill` is set,
+/// fill(row0, n, out), which writes rows [row0, row0 + n) as `type` to out: the writer calls it
+/// one chunk (about 1 MiB) at a time, so an array can come from another layout or precision
+/// (a particle field through a row list) without a copy of the whole array.
+using RowFill = std::function<void(std::size_t row0, std::size_t n, std::byte* out)>;
 struct SnapshotArray {
     std::string name;
-    FieldType type = FieldType::f64; ///< scalar element type (f32, f64, i32, u8, u64)
+    FieldType type = FieldType::f64; ///< scalar element type (f32, f64, i32, u8, u32, u64)
     std::size_t rows = 0, comps = 1;
     std::vector<std::byte> data;
+    RowFill fill;
 };
 
 struct Snapshot {
@@ -69,12 +76,15 @@ void write_h5_arrays(const std::filesystem::path& path, double time,
                      const std::vector<SnapshotArray>& arrays);
 
 /// Writes particles_NNNNN.h5 files and keeps particles.xdmf (a temporal collection) current.
-/// submit() hands a snapshot to the writer thread and returns; at most two wait in the queue.
+/// submit() hands a snapshot (one that owns its values) to the writer thread and returns; at
+/// most two wait in the queue. write_now() writes one on the calling thread, after the queued
+/// ones: its arrays may read the particle store (their fill), which must not change meanwhile.
 class SnapshotWriter {
 public:
     explicit SnapshotWriter(std::filesystem::path dir);
     ~SnapshotWriter();
     void submit(Snapshot s);
+    void write_now(const Snapshot& s);
     /// Waits for all queued snapshots; rethrows a writer error.
     void flush();
     /// The snapshots written so far, as text (for checkpoints; call after flush()).

@@ -47,6 +47,17 @@ void release_free_heap() {
     malloc_trim(0);
 #endif
 }
+
+/// Blocks of 4 MiB and more (the particle fields as set-up grows them, snapshot copies) are
+/// mapped and unmapped whole instead of carved from the heap, so that a freed one goes back to
+/// the system at once. glibc's default threshold rises to the size of the largest block freed,
+/// after which set-up's outgrown field arrays stayed resident (5.8 MB on the benchmark dam
+/// break, the set-up's peak) until the trim at its end. The step allocates no block that large.
+void map_large_blocks() {
+#if defined(__GLIBC__)
+    mallopt(M_MMAP_THRESHOLD, 256 << 10);
+#endif
+}
 } // namespace
 
 Simulation::Simulation(const Registry& registry, Config config, RunOptions options)
@@ -99,6 +110,9 @@ void Simulation::read_engine_keys(Section root) {
     max_particles_ =
         c.number("max_particles", Range::ge(0).because("0: as many as fit in memory"), 0.0);
     max_excluded_fraction_ = c.number("max_excluded_fraction", Range::ge(0).le(1), 0.1);
+    // Snapshots during the run are copied and written beside the step (true), or written from
+    // the particles while the step waits (false: no copy, the memory of a case that must fit).
+    output_overlap_ = c.boolean("output_overlap", true);
     const auto names = c.strings("modules", kDefaultModules);
 
     Section d = root.table("domain");
@@ -152,6 +166,7 @@ void Simulation::order_modules(Section c) {
 }
 
 void Simulation::setup() {
+    map_large_blocks();
     for (const auto& o : options_.overrides)
         config_.set(o);
     Section root = config_.root();
@@ -213,7 +228,7 @@ void Simulation::setup() {
     if (!std::isfinite(dt_initial_) || !(dt_initial_ > 0))
         throw Error(config_.file() + ": no enabled module gives an initial time step");
     dt_ = dt_initial_;
-    store_.shrink_to_fit(); // the particle count is known now: fields hold exactly it
+    store_.release_scratch();
     release_free_heap();
     global("dt_initial") = dt_initial_;
     global("dt_next") = dt_initial_;
@@ -391,13 +406,39 @@ double Simulation::advance(std::int64_t n) {
     return (step_ns_ - s0) * 1e-9;
 }
 
-Snapshot Simulation::make_snapshot() {
+namespace {
+/// Writes one row of a field (element of type st at e) as the snapshot's file type ft: vectors
+/// as three float64, 32-bit ids as uint64, the rest as stored.
+using RowConvert = void (*)(const std::byte* e, std::byte* out);
+RowConvert row_convert(FieldType st, FieldType ft) {
+    if (st == FieldType::vec3f && ft == FieldType::f64)
+        return [](const std::byte* e, std::byte* out) {
+            float v[3];
+            std::memcpy(v, e, sizeof v);
+            const double d[3] = {v[0], v[1], v[2]};
+            std::memcpy(out, d, sizeof d);
+        };
+    if (st == FieldType::u32 && ft == FieldType::u64)
+        return [](const std::byte* e, std::byte* out) {
+            std::uint32_t v;
+            std::memcpy(&v, e, sizeof v);
+            const std::uint64_t w = v;
+            std::memcpy(out, &w, sizeof w);
+        };
+    if (st == ft || (st == FieldType::vec3d && ft == FieldType::f64))
+        return nullptr; // a plain copy
+    throw Error(std::string("snapshot: no conversion from ") + field_type_name(st) + " to " +
+                field_type_name(ft));
+}
+} // namespace
+
+Snapshot Simulation::make_snapshot(bool copy) {
     const std::int64_t t0 = now_ns();
     Snapshot s;
     s.time = time_;
     s.index = snapshot_index_++;
-    // The rows to write: every particle but the excluded ones (which the next re-sort drops).
-    // The copies below run in parallel: the step waits for them, the writer thread does the rest.
+    // The rows to write: every particle but the excluded ones (which the next re-sort drops);
+    // an empty list means all of them, in order.
     const auto kinds = store_.kinds();
     const std::size_t excluded = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, store_.size(), 1 << 14), std::size_t(0),
@@ -407,90 +448,112 @@ Snapshot Simulation::make_snapshot() {
             return c;
         },
         std::plus<>());
-    std::vector<Index> rows(store_.size() - excluded);
-    if (excluded == 0) {
-        std::iota(rows.begin(), rows.end(), Index(0));
-    } else {
-        std::size_t k = 0;
+    auto rows = std::make_shared<std::vector<Index>>();
+    if (excluded > 0) {
+        rows->reserve(store_.size() - excluded);
         for (std::size_t i = 0; i < store_.size(); ++i)
             if (kinds[i] != static_cast<std::uint8_t>(Kind::excluded))
-                rows[k++] = static_cast<Index>(i);
+                rows->push_back(static_cast<Index>(i));
     }
-    const std::size_t n = rows.size();
-    auto parallel_rows = [n](auto&& f) {
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
-                          [&](const tbb::blocked_range<std::size_t>& r) {
-                              for (std::size_t k = r.begin(); k < r.end(); ++k)
-                                  f(k);
-                          });
-    };
-
-    auto add = [&](const std::string& name, FieldType t, std::size_t comps) -> std::byte* {
+    const std::size_t n = store_.size() - excluded;
+    auto array = [&](const std::string& name, FieldType t, std::size_t comps, RowFill fill) {
         SnapshotArray a;
         a.name = name;
         a.type = t;
         a.rows = n;
         a.comps = comps;
-        a.data.resize(n * comps * field_type_size(t));
+        a.fill = std::move(fill);
         s.arrays.push_back(std::move(a));
-        return s.arrays.back().data.data();
     };
-    // Vectors are written as N x 3 float64 whatever their storage precision.
-    auto copy_vec3 = [&](auto v, const std::string& name) {
-        auto* d = reinterpret_cast<double*>(add(name, FieldType::f64, 3));
-        parallel_rows([&](std::size_t k) {
-            for (int c = 0; c < 3; ++c)
-                d[3 * k + c] = static_cast<double>(v[rows[k]][c]);
-        });
-    };
-    auto copy_field = [&](const Field& f, const std::string& name) {
-        const std::byte* src = f.raw();
-        switch (f.spec().type) {
-        case FieldType::vec3f:
-            copy_vec3(f.as<Vec3f>(), name);
-            break;
-        case FieldType::vec3d:
-            copy_vec3(f.as<Vec3d>(), name);
-            break;
-        default: {
-            const std::size_t es = f.element_size();
-            std::byte* d = add(name, f.spec().type, 1);
-            parallel_rows([&](std::size_t k) {
-                std::memcpy(d + k * es, src + std::size_t(rows[k]) * es, es);
-            });
+    // A field's array: with copy, its rows are gathered now, in their storage precision, in
+    // parallel (the step waits for this), and converted to the file's type when written;
+    // without, the writer reads them from the store.
+    auto add_field = [&](const Field& f, const std::string& name, FieldType ft) {
+        const FieldType st = f.spec().type;
+        const std::size_t es = f.element_size();
+        const std::size_t comps = st == FieldType::vec3f || st == FieldType::vec3d ? 3 : 1;
+        const std::size_t out_es = comps * field_type_size(ft);
+        const RowConvert conv = row_convert(st, ft);
+        std::shared_ptr<const std::vector<std::byte>> owned;
+        const std::byte* base = f.raw();
+        auto from = rows;
+        if (copy) {
+            auto buf = std::make_shared<std::vector<std::byte>>(n * es);
+            std::byte* d = buf->data();
+            const std::vector<Index>& rw = *rows;
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14),
+                              [&](const tbb::blocked_range<std::size_t>& r) {
+                                  for (std::size_t k = r.begin(); k < r.end(); ++k)
+                                      std::memcpy(d + k * es,
+                                                  base + std::size_t(rw.empty() ? k : rw[k]) * es,
+                                                  es);
+                              });
+            base = buf->data();
+            owned = std::move(buf);
+            from = std::make_shared<std::vector<Index>>(); // the copy is in row order
         }
-        }
+        array(name, ft, comps,
+              [base, es, out_es, conv, from, owned](std::size_t r0, std::size_t m, std::byte* out) {
+                  const std::vector<Index>& rw = *from;
+                  for (std::size_t k = 0; k < m; ++k) {
+                      const std::byte* e = base + std::size_t(rw.empty() ? r0 + k : rw[r0 + k]) * es;
+                      if (conv)
+                          conv(e, out + k * out_es);
+                      else
+                          std::memcpy(out + k * out_es, e, out_es);
+                  }
+              });
     };
-    {
-        // Stored in 32 bits, written as uint64 (DESIGN.md's snapshot schema).
-        const auto ids = store_.get<ParticleId>(store_.id_field());
-        auto* d = reinterpret_cast<std::uint64_t*>(add("id", FieldType::u64, 1));
-        parallel_rows([&](std::size_t k) { d[k] = ids[rows[k]]; });
-    }
-    copy_field(store_.field(store_.kind_field()), "kind");
+    auto file_type = [](FieldType t) {
+        return t == FieldType::vec3f || t == FieldType::vec3d ? FieldType::f64 : t;
+    };
+    // Ids are stored in 32 bits and written as uint64 (DESIGN.md's snapshot schema).
+    add_field(store_.field(store_.id_field()), "id", FieldType::u64);
+    add_field(store_.field(store_.kind_field()), "kind", FieldType::u8);
     if (store_.has("block_id")) {
-        copy_field(store_.field(store_.id("block_id")), "block_id");
+        add_field(store_.field(store_.id("block_id")), "block_id", FieldType::i32);
     } else {
-        auto* d = reinterpret_cast<std::int32_t*>(add("block_id", FieldType::i32, 1));
-        std::fill(d, d + n, -1);
+        array("block_id", FieldType::i32, 1, [](std::size_t, std::size_t m, std::byte* out) {
+            const std::int32_t none = -1;
+            for (std::size_t k = 0; k < m; ++k)
+                std::memcpy(out + k * sizeof none, &none, sizeof none);
+        });
     }
-    copy_field(store_.field(store_.position_field()), "position");
+    add_field(store_.field(store_.position_field()), "position", FieldType::f64);
     for (FieldId f = 0; f < store_.field_count(); ++f) {
         const Field& fld = store_.field(f);
         if (!fld.spec().output || f == store_.id_field() || f == store_.kind_field() ||
             f == store_.position_field() || fld.name() == "block_id")
             continue;
-        copy_field(fld, fld.spec().output_name.empty() ? fld.name() : fld.spec().output_name);
+        add_field(fld, fld.spec().output_name.empty() ? fld.name() : fld.spec().output_name,
+                  file_type(fld.spec().type));
     }
-    auto* conn = reinterpret_cast<std::int32_t*>(add("connectivity", FieldType::i32, 1));
-    parallel_rows([&](std::size_t k) { conn[k] = static_cast<std::int32_t>(k); });
-    profiler_.record_engine("engine.snapshot_copy", t0, now_ns());
+    array("connectivity", FieldType::i32, 1, [](std::size_t r0, std::size_t m, std::byte* out) {
+        for (std::size_t k = 0; k < m; ++k) {
+            const auto c = static_cast<std::int32_t>(r0 + k);
+            std::memcpy(out + k * sizeof c, &c, sizeof c);
+        }
+    });
+    if (copy)
+        profiler_.record_engine("engine.snapshot_copy", t0, now_ns());
     return s;
 }
 
-void Simulation::output() {
-    if (writer_)
-        writer_->submit(make_snapshot());
+void Simulation::output(bool overlap) {
+    if (writer_) {
+        if (overlap && output_overlap_) {
+            // One snapshot in flight at a time: the previous one is written (it had the steps
+            // since to be) before this one is copied, so the copy is the only one in memory.
+            const std::int64_t t0 = now_ns();
+            writer_->flush();
+            profiler_.record_engine("engine.snapshot_wait", t0, now_ns());
+            writer_->submit(make_snapshot(true));
+        } else {
+            const std::int64_t t0 = now_ns();
+            writer_->write_now(make_snapshot(false));
+            profiler_.record_engine("engine.snapshot_write", t0, now_ns());
+        }
+    }
     last_output_time_ = time_;
     // Past the times already due; an extra snapshot (the one at a stop) shifts nothing, so a
     // stopped and resumed run writes the uninterrupted run's snapshots too.
@@ -817,7 +880,9 @@ bool Simulation::run() {
             for (auto& m : modules_)
                 m->sample(*this);
             next_sample_ = sample_interval_;
-            output();
+            // The first snapshot is written before the first step: at the end of the set-up,
+            // where a copy of the particles would raise the peak memory most.
+            output(false);
             next_checkpoint_ = checkpoint_interval_ > 0 ? checkpoint_interval_ : next_checkpoint_;
         }
         last_checkpoint_ns_ = now_ns();
@@ -838,7 +903,7 @@ bool Simulation::run() {
                     next_sample_ += sample_interval_;
             }
             if (time_ >= next_output_ - eps_output)
-                output();
+                output(true);
             const bool sim_due = time_ >= next_checkpoint_ - 1e-9 * checkpoint_interval_;
             const bool wall_due =
                 checkpoint_wall_interval_ > 0 &&
@@ -851,7 +916,7 @@ bool Simulation::run() {
             progress(false);
         }
         if (last_output_time_ < time_)
-            output();
+            output(false); // the run stops here: nothing to overlap with
         progress(true);
         // Whatever stopped the loop (the end, --steps, a signal), the run can go on from here.
         write_checkpoint();
@@ -867,8 +932,7 @@ bool Simulation::run() {
         // when writing is what failed).
         try {
             if (writer_) {
-                writer_->submit(make_snapshot());
-                writer_->flush();
+                writer_->write_now(make_snapshot(false));
                 log::warn("the state at the failure is in snapshot {} (t = {:.6g} s)",
                           snapshot_index_ - 1, time_);
             }

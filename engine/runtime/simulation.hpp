@@ -127,8 +127,13 @@ private:
     /// After each step: losing more than case.max_excluded_fraction of the initial fluid
     /// stops the run.
     void check_excluded() const;
-    void output();
-    Snapshot make_snapshot();
+    /// A snapshot now: with overlap (and case.output_overlap), copied and written beside the
+    /// next steps; else written before this returns.
+    void output(bool overlap);
+    /// The particles as a snapshot. copy: it owns its values (the step may go on while it is
+    /// written); else its arrays read the store and it must be written before the store
+    /// changes (SnapshotWriter::write_now).
+    Snapshot make_snapshot(bool copy);
     void progress(bool force);
     void write_run_json(const std::string& status, const std::string& reason);
     /// Writes out_dir/checkpoint.h5 (flushes the snapshot writer first, so that its index
@@ -173,6 +178,7 @@ private:
     double radius_ = 0;
     double end_time_ = 1;
     double output_interval_ = 0.1;
+    bool output_overlap_ = true;
     double sample_interval_ = 0.1;
     std::int64_t sort_interval_ = 10;
     double time_ = 0, dt_ = 0, dt_initial_ = 0;

@@ -458,9 +458,11 @@ public:
             const auto& b = sys_->bodies[bid[i]];
             vel[i] = (b.V + b.omega.cross(arm[i])).cast<float>();
         }
-        springs_.assign(std::size_t(nslots_) * kMaxContacts, Spring{});
+        // Contacts are searched from surface particles only (ContactKernel::active): the
+        // tables hold rows for those alone.
+        springs_.assign(std::size_t(nrows_) * kMaxContacts, Spring{});
         nsprings_.assign(nslots_, 0);
-        cand_.assign(std::size_t(nslots_) * kMaxContacts, Candidate{});
+        cand_.assign(std::size_t(nrows_) * kMaxContacts, Candidate{});
         ncand_.assign(nslots_, 0);
         contact_force_.assign(nslots_, Vec3d::Zero());
         wall_contact_.assign(nslots_, Vec3d::Zero());
@@ -647,19 +649,19 @@ public:
     /// Per-slot tables of kMaxContacts entries of which count[s] are used: only those are
     /// saved (a checkpoint of the whole tables would be mostly unused entries).
     template <class T>
-    static void put_packed(StateWriter& w, const std::string& key, const std::vector<T>& table,
-                           const std::vector<int>& count) {
+    void put_packed(StateWriter& w, const std::string& key, const std::vector<T>& table,
+                    const std::vector<int>& count) const {
         std::vector<T> used;
         for (std::size_t s = 0; s < count.size(); ++s)
             for (int q = 0; q < count[s]; ++q)
-                used.push_back(table[s * kMaxContacts + std::size_t(q)]);
+                used.push_back(table[row_[s] * kMaxContacts + std::size_t(q)]);
         w.put(key, used);
         w.put(key + ".count", count);
         w.put(key + ".rows", table.size());
     }
     template <class T>
-    static void get_packed(const StateReader& r, const std::string& key, std::vector<T>& table,
-                           std::vector<int>& count) {
+    void get_packed(const StateReader& r, const std::string& key, std::vector<T>& table,
+                    std::vector<int>& count) const {
         std::vector<T> used;
         std::size_t rows = 0;
         r.get(key, used);
@@ -669,10 +671,12 @@ public:
         std::size_t k = 0;
         for (std::size_t s = 0; s < count.size(); ++s) {
             if (count[s] < 0 || count[s] > kMaxContacts ||
-                k + std::size_t(count[s]) > used.size() || (s + 1) * kMaxContacts > rows)
+                k + std::size_t(count[s]) > used.size() ||
+                (count[s] > 0 && (s >= row_.size() || row_[s] < 0 ||
+                                  (std::size_t(row_[s]) + 1) * kMaxContacts > rows)))
                 r.fail(key, "does not match its counts");
             for (int q = 0; q < count[s]; ++q)
-                table[s * kMaxContacts + std::size_t(q)] = used[k++];
+                table[row_[s] * kMaxContacts + std::size_t(q)] = used[k++];
         }
     }
 
@@ -971,7 +975,7 @@ private:
             if (m.ncand_[s] >= kMaxContacts)
                 throw Error("blocks: particle " + std::to_string(id[k]) + " has more than " +
                             std::to_string(kMaxContacts) + " contacts (overlapping structures?)");
-            m.cand_[std::size_t(s) * kMaxContacts + m.ncand_[s]++] = cd;
+            m.cand_[m.at(s, m.ncand_[s]++)] = cd;
         }
         void end(Index, const Acc&) const {}
     };
@@ -1028,7 +1032,7 @@ private:
             const Body& a = sys_->bodies[A];
             for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
                 for (int q = 0; q < ncand_[s]; ++q) {
-                    const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    const Candidate& cd = cand_[at(s, q)];
                     // Row A owns pairs with B > A and walls: written by this task only.
                     if (cd.active && cd.g.touching() && (cd.body < 0 || cd.body > int(A)))
                         neff_[neff_index(int(A), cd.body)] += cd.g.w;
@@ -1044,13 +1048,13 @@ private:
                 const Body& a = sys_->bodies[A];
                 Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero();
                 DtLimit lim;
-                Spring* keep = &springs_[std::size_t(s) * kMaxContacts];
+                Spring* keep = row_[s] >= 0 ? &springs_[at(s, 0)] : nullptr; // interior: none
                 Spring old[kMaxContacts];
                 const int nold = nsprings_[s];
                 std::copy(keep, keep + nold, old);
                 int nkeep = 0;
                 for (int q = 0; q < ncand_[s]; ++q) {
-                    const Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    const Candidate& cd = cand_[at(s, q)];
                     if (!cd.active)
                         continue;
                     const ContactLaw& law =
@@ -1345,7 +1349,7 @@ private:
                 const Vec3d vk = a.V + a.omega.cross(sub_arm_[s]);
                 travel_[A] = std::max(travel_[A], (xk - ref_[s]).norm());
                 for (int q = 0; q < ncand_[s]; ++q) {
-                    Candidate& cd = cand_[std::size_t(s) * kMaxContacts + q];
+                    Candidate& cd = cand_[at(s, q)];
                     if (cd.body < 0) {
                         cd.g = wall_contact(xk - pos[cd.partner] + cd.shift,
                                             normal[cd.partner].cast<double>(), dp_);
@@ -1552,6 +1556,11 @@ private:
                         surface_[slot[i]] |= !mine.count(o);
                     }
             }
+        row_.assign(n, -1);
+        nrows_ = 0;
+        for (std::size_t s = 0; s < n; ++s)
+            if (surface_[s])
+                row_[s] = static_cast<std::int32_t>(nrows_++);
     }
 
     /// Block particles closer than dp to a wall particle or to a particle of another block at
@@ -1608,6 +1617,13 @@ private:
     std::vector<char> outside_;
     std::vector<Vec3d> load_force_, load_torque_;
     std::vector<char> surface_; ///< per slot: on its block's surface
+    /// Per slot: its row of the contact tables (cand_, springs_), -1 inside a block.
+    std::vector<std::int32_t> row_;
+    std::uint32_t nrows_ = 0;
+    /// Entry q of surface slot s's row in the contact tables.
+    std::size_t at(std::uint32_t s, int q) const {
+        return std::size_t(row_[s]) * kMaxContacts + std::size_t(q);
+    }
     DtLimit* limit_ = nullptr;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;

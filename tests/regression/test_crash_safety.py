@@ -43,6 +43,8 @@ def read_whole(path):
 def check_folder(d):
     """Problems with the finished files of run folder d."""
     bad = []
+    if not os.path.isdir(d):
+        return bad  # killed in its set-up, before it made its folder: nothing to be unsound
     names = os.listdir(d)
     for n in names:
         if n.endswith(".h5"):
