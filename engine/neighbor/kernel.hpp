@@ -1,6 +1,7 @@
 // Wendland C2 kernel in 3D (PHYSICS.md §1): W = aD (1 - q/2)^4 (2q + 1), support 2h.
 // grad_factor(r) is F with grad_a W_ab = F r_ab, so a pair loop never divides by r.
 #pragma once
+#include <cmath>
 #include <numbers>
 
 namespace sabo {
@@ -33,5 +34,14 @@ struct WendlandC2 {
         return R(f_coef) * t * t * t;
     }
 };
+
+/// F from r^2 in float, for the SIMD pair loops: the operations of WendlandC2::grad_factor<float>
+/// of sqrt(r^2), with the support test selected instead of branched (f_coef and inv_h as float).
+inline float wendland_grad_factor_r2(float f_coef, float inv_h, float r2) {
+    const float q = std::sqrt(r2) * inv_h;
+    const float t = 1.0f - 0.5f * q;
+    const float F = f_coef * t * t * t; // computed, then selected: no branch in a SIMD loop
+    return q >= 2.0f ? 0.0f : F;
+}
 
 } // namespace sabo

@@ -856,9 +856,8 @@ private:
                 // Exactly minus hbp.forces' no-slip wall term on j (Morris form with j's
                 // viscosity on both sides and the ghost velocity of k).
                 const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
-                a -= morris_term(static_cast<float>(m.sph_.mass), eta[j], eta[j], rho[j], rho[k],
-                                 Fw, r2f, static_cast<float>(m.eta2_),
-                                 vel[j] - ghost_velocity(vel[j], vel[k]));
+                a -= morris_wall_term(static_cast<float>(m.sph_.mass), eta[j], rho[j], rho[k], Fw,
+                                      r2f, static_cast<float>(m.eta2_), vel[j], vel[k]);
             }
         }
         /// The force is m_k = rho0 dp^3 (the fluid particle mass, PHYSICS.md §4) times the sum.
@@ -887,9 +886,8 @@ private:
             if (!(r2f < support2) || !(kind[k] == kBlock || m.viscous_walls_))
                 return;
             const float Fw = m.kernel_.grad_factor(std::sqrt(r2f));
-            a -= morris_term(static_cast<float>(m.sph_.mass), eta[j], eta[j], rho[j], rho[k], Fw,
-                             r2f, static_cast<float>(m.eta2_),
-                             vvel[j] - ghost_velocity(vvel[j], vel[k]));
+            a -= morris_wall_term(static_cast<float>(m.sph_.mass), eta[j], rho[j], rho[k], Fw, r2f,
+                                  static_cast<float>(m.eta2_), vvel[j], vel[k]);
         }
         void end(Index k, const Acc& a) const { force[k] += static_cast<float>(m.sph_.mass) * a; }
     };

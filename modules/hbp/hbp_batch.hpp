@@ -26,13 +26,10 @@ struct HbpConst {
           f_coef(float(w.f_coef)) {}
 };
 
-/// F of grad_i W_ij = F r_ij from r^2: the same operations as WendlandC2::grad_factor<float>
-/// of sqrt(r^2) (which blocks.fluid uses for the reaction), selected instead of branched.
+/// F of grad_i W_ij = F r_ij from r^2: bit for bit WendlandC2::grad_factor<float> of sqrt(r^2),
+/// which blocks.fluid uses for the reaction.
 inline float hbp_grad_factor(const HbpConst& c, float r2) {
-    const float q = std::sqrt(r2) * c.inv_h;
-    const float t = 1.0f - 0.5f * q;
-    const float F = c.f_coef * t * t * t;
-    return q >= 2.0f ? 0.0f : F;
+    return wendland_grad_factor_r2(c.f_coef, c.inv_h, r2);
 }
 
 /// The velocity gradient's lane sums, and the no-slip walls' sums of the implicit solve.

@@ -103,6 +103,15 @@ inline Vec3f morris_term(float mj, float eta_i, float eta_j, float rho_i, float 
     return morris_factor(mj, eta_i, eta_j, rho_i, rho_j, F, r2, eps2) * vij;
 }
 
+/// The no-slip viscous term on fluid particle i from a wall (boundary or block) particle w, as
+/// hbp's pair loops see it: the Morris term with eta_i on both sides and the ghost velocity
+/// 2 v_w - v_i; F = WendlandC2::grad_factor<float>(sqrt(r2)). blocks.fluid subtracts it from w
+/// (its reaction), and force_batch (hbp_batch.hpp) adds the same bits to i.
+inline Vec3f morris_wall_term(float mj, float eta_i, float rho_i, float rho_w, float F, float r2,
+                              float eps2, const Vec3f& vi, const Vec3f& vw) {
+    return morris_term(mj, eta_i, eta_i, rho_i, rho_w, F, r2, eps2, vi - ghost_velocity(vi, vw));
+}
+
 /// Symmetric tensor stored as its 6 distinct components (xx, yy, zz, xy, xz, yz).
 struct Sym6 {
     float c[6];

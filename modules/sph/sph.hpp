@@ -62,10 +62,7 @@ struct SphConst {
 
 /// F of the Wendland C2 kernel (grad_i W_ij = F r_ij) from r^2, in float.
 inline float sph_grad_factor(const SphConst& c, float r2) {
-    const float q = std::sqrt(r2) * c.inv_h;
-    const float t = 1.0f - 0.5f * q;
-    const float F = c.f_coef * t * t * t; // computed, then selected: no branch in a SIMD loop
-    return q >= 2.0f ? 0.0f : F;
+    return wendland_grad_factor_r2(c.f_coef, c.inv_h, r2);
 }
 
 /// a . b in a fixed order, so every pair loop rounds it alike.

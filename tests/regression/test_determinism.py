@@ -4,7 +4,8 @@ and with the graph and the staged executor; so does the debris column with the h
 viscosity, also on 3 threads), and a rigid block in water (fluid force, contacts with the floor,
 with and without an HBP fluid, explicit and implicit), bonded
 blocks without fluid through their first breaks (the cantilever) and with water striking them,
-both also with the DEM sub-cycle.
+both also with the DEM sub-cycle. Snapshots written from the store (case.output_overlap =
+false) are the same as the copies written beside the steps.
 The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
 import os
 
@@ -51,10 +52,15 @@ bonds_fluid = ["run", case("bonded_column"), "--quiet", "--steps", "300",
                "--set", "structure[0].min=[0.34,0.1,0.0]", "--set", "structure[0].max=[0.44,0.2,0.3]"]
 # The DEM sub-cycle (blocks.subcycle): the same two cases with the blocks in sub-steps.
 subcycle = ["--set", "blocks.subcycle=true"]
+# case.output_overlap = false: every snapshot written from the particles while the step waits;
+# the same files as the copies written beside the steps.
+direct = ["--set", "case.output_overlap=false"]
 runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
         ("t2_staged", dambreak, ["--threads", "2", "--executor", "staged"]),
+        # Snapshots written from the store (no copy) against the copied ones of t1_graph.
+        ("t1_direct", dambreak + direct, ["--threads", "1"]),
         ("hbp_t1_graph", debris, ["--threads", "1"]), ("hbp_t2_graph", debris, ["--threads", "2"]),
         ("hbp_t2_staged", debris, ["--threads", "2", "--executor", "staged"]),
         ("hbps_t1_graph", debris + stress, ["--threads", "1"]),
@@ -66,6 +72,7 @@ for label, args, extra in (
         ("blkhi_t2_staged", blocks_hbp_implicit, ["--threads", "2", "--executor", "staged"]),
         ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
         ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
+        ("blk_t1_direct", blocks + direct, ["--threads", "1"]),
         ("blkh_t1_graph", blocks_hbp, ["--threads", "1"]),
         ("blkh_t2_graph", blocks_hbp, ["--threads", "2"]),
         ("bnd_t1_graph", bonds, ["--threads", "1"]), ("bnd_t2_graph", bonds, ["--threads", "2"]),
@@ -88,12 +95,12 @@ def snapshot(d, k):
 
 
 import glob
-for base, others in (("t1_graph", ("t2_graph", "t2_staged")),
+for base, others in (("t1_graph", ("t2_graph", "t2_staged", "t1_direct")),
                      ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
                      ("hbps_t1_graph", ("hbps_t2_graph",)),
                      ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t2_staged")),
                      ("blkhi_t1_graph", ("blkhi_t2_staged",)),
-                     ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged")),
+                     ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged", "blk_t1_direct")),
                      ("blkh_t1_graph", ("blkh_t2_graph",)),
                      ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),
                      ("bndf_t1_graph", ("bndf_t2_graph", "bndf_t2_staged")),

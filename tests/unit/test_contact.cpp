@@ -2,7 +2,6 @@
 // opposition of the fluid-solid pair terms: restitution calibration, the Hertz contact time,
 // the flat-floor weights, the symmetry of block-block contacts, Coulomb slip.
 #include "blocks/contact.hpp"
-#include "hbp/rheology.hpp"
 #include "sph/sph.hpp"
 #include "sph_params.hpp"
 
@@ -155,7 +154,7 @@ TEST_CASE("the tangential force is capped at mu F_n and the spring holds it when
     CHECK(s.xi == xi);
 }
 
-TEST_CASE("fluid-solid pair terms are exactly opposite (pressure, viscosity, HBP)") {
+TEST_CASE("fluid-solid pair terms are exactly opposite (pressure, artificial viscosity)") {
     const SphParams p = test::water_params();
     const WendlandC2 w(p.h);
     std::mt19937 rng(11);
@@ -174,13 +173,7 @@ TEST_CASE("fluid-solid pair terms are exactly opposite (pressure, viscosity, HBP
         const SphPairTerms o = sph_pair(sc, dxf, vj, vk, rj, rk, pj, pk, true, false);
         const Vec3f solid = sph_solid_term(sc, -dxf, r2f, vk, vj, rk, rj, pk, pj);
         CHECK(solid == -o.accel);
-        // hbp's no-slip wall term on j and its reaction on k (same arguments, same order).
-        const float F = w.grad_factor(std::sqrt(static_cast<float>(r2)));
-        const float eta = 0.5f + std::abs(u(rng));
-        const Vec3f on_j = morris_term(float(p.mass), eta, eta, rj, rk, F, float(r2),
-                                       float(p.eta2()), vj - ghost_velocity(vj, vk));
-        const Vec3f on_k = -morris_term(float(p.mass), eta, eta, rj, rk, F, float(r2),
-                                        float(p.eta2()), vj - ghost_velocity(vj, vk));
-        CHECK(on_k == -on_j);
+        // The viscous reaction (hbp.forces' wall term against blocks.fluid's) is checked on the
+        // production kernels in test_hbp_batch.cpp.
     }
 }

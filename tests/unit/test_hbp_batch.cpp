@@ -250,10 +250,10 @@ TEST_CASE("force_batch: Morris and stress-divergence terms, the Coulomb base's s
 }
 
 TEST_CASE("force_batch: each wall term is to the bit minus blocks.fluid's reaction") {
-    // blocks.fluid gives block particle k, for fluid neighbour j at dx = x_k - x_j, the reaction
-    // -morris_term(m, eta_j, eta_j, rho_j, rho_k, F, r^2, eps^2, v_j - (2 v_k - v_j)) with F
-    // from WendlandC2::grad_factor(sqrt(r^2)) in float: the same operands as hbp.forces' wall
-    // term on j, so the two must cancel exactly, pair by pair.
+    // blocks.fluid gives block particle k, for fluid neighbour j, the reaction
+    // -morris_wall_term(m, eta_j, rho_j, rho_k, F, r^2, eps^2, v_j, v_k) with F from
+    // WendlandC2::grad_factor(sqrt(r^2)) in float and the pair loops' float r^2: hbp.forces'
+    // wall term on j (force_batch) must be exactly its opposite, pair by pair.
     const Scene s(14);
     int checked = 0;
     for (int k = 0; k < Scene::n; ++k) {
@@ -274,9 +274,9 @@ TEST_CASE("force_batch: each wall term is to the bit minus blocks.fluid's reacti
         const float r2 = one.r2[0];
         const Vec3f vj(s.vel[0], s.vel[1], s.vel[2]), vk(s.vel[3 * bk], s.vel[3 * bk + 1],
                                                         s.vel[3 * bk + 2]);
-        const Vec3f reaction = -morris_term(s.c.mass, s.eta[0], s.eta[0], s.rho[0], s.rho[bk],
-                                            s.w.grad_factor(std::sqrt(r2)), r2, s.c.eta2,
-                                            vj - ghost_velocity(vj, vk));
+        const Vec3f reaction = -morris_wall_term(s.c.mass, s.eta[0], s.rho[0], s.rho[bk],
+                                                 s.w.grad_factor(std::sqrt(r2)), r2, s.c.eta2,
+                                                 vj, vk);
         checked += on_fluid == -reaction;
         CHECK(on_fluid.norm() > 0);
     }
