@@ -5,11 +5,17 @@
 #include "core/types.hpp"
 
 #include <cstddef>
+#include <cstdint>
 #include <cstring>
 #include <memory>
 #include <new>
 #include <span>
 #include <string>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 
 namespace sabo {
 
@@ -62,6 +68,22 @@ struct FieldSpec {
     std::string output_name; ///< dataset name in snapshots (defaults to the field name)
 };
 
+namespace field_detail {
+/// Frees a field's array: a mapping of its own (Field::allocate) or a heap array.
+struct Free {
+    std::size_t mapped = 0; ///< length of the mapping, 0 for a heap array
+    void operator()(std::byte* p) const {
+#if defined(__linux__)
+        if (mapped) {
+            munmap(p, mapped);
+            return;
+        }
+#endif
+        ::operator delete[](p, std::align_val_t{64});
+    }
+};
+} // namespace field_detail
+
 /// One named array. Storage is raw, aligned bytes; typed access is checked against the spec.
 class Field {
 public:
@@ -101,30 +123,83 @@ public:
             return;
         if (n > capacity_) {
             std::size_t cap = std::max(n, capacity_ + capacity_ / 2);
-            Buffer next = allocate(cap * element_size());
-            if (size_ > 0)
-                std::memcpy(next.get(), data_.get(), size_ * element_size());
+            if (!grow_mapped(cap)) {
+                Buffer next = allocate(cap * element_size());
+                if (size_ > 0)
+                    std::memcpy(next.get(), data_.get(), size_ * element_size());
+                data_ = std::move(next);
+            }
             // Only the new values are zeroed: spare capacity stays untouched (not resident).
-            std::memset(next.get() + size_ * element_size(), 0, (n - size_) * element_size());
-            data_ = std::move(next);
+            std::memset(data_.get() + size_ * element_size(), 0, (n - size_) * element_size());
             capacity_ = cap;
         } else if (n > size_) {
             std::memset(data_.get() + size_ * element_size(), 0, (n - size_) * element_size());
         }
         size_ = n;
     }
+    /// Gives the pages past the values back to the system (set-up made particles it then
+    /// removed: the valley's fill below its terrain): the capacity stays reserved, without
+    /// memory behind it, and a later resize finds zero pages there. No copy, so no moment with
+    /// two arrays.
+    void release_spare() {
+#if defined(__linux__)
+        if (!data_ || capacity_ == size_)
+            return;
+        const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
+        const auto base = reinterpret_cast<std::uintptr_t>(data_.get());
+        const std::uintptr_t lo = (base + size_ * element_size() + page - 1) / page * page;
+        const std::uintptr_t hi = (base + capacity_ * element_size()) / page * page;
+        if (hi > lo)
+            madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_DONTNEED);
+#endif
+    }
     void swap_storage(Field& other) {
         std::swap(data_, other.data_);
         std::swap(capacity_, other.capacity_);
     }
 private:
-    struct Free {
-        void operator()(std::byte* p) const { ::operator delete[](p, std::align_val_t{64}); }
-    };
-    using Buffer = std::unique_ptr<std::byte[], Free>;
+    /// Arrays of 1 MiB and more are mappings of their own (Linux): freed, their pages go back
+    /// to the system at once (glibc's heap would keep a field's outgrown arrays resident through
+    /// set-up, 5.8 MB of the benchmark dam break's peak), and they grow by mremap, which moves
+    /// pages instead of copying them, so that growing never holds the old and the new array.
+    /// Smaller ones come from the heap.
+    static constexpr std::size_t kMapBytes = std::size_t(1) << 20;
+    using Buffer = std::unique_ptr<std::byte[], field_detail::Free>;
+    static std::size_t page_round(std::size_t bytes) {
+        const auto page = static_cast<std::size_t>(sysconf(_SC_PAGESIZE));
+        return (bytes + page - 1) / page * page;
+    }
     static Buffer allocate(std::size_t bytes) {
+#if defined(__linux__)
+        if (bytes >= kMapBytes) {
+            const std::size_t len = page_round(bytes);
+            void* p = mmap(nullptr, len, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+            if (p == MAP_FAILED)
+                throw std::bad_alloc();
+            return Buffer(static_cast<std::byte*>(p), field_detail::Free{len});
+        }
+#endif
         return Buffer(static_cast<std::byte*>(
             ::operator new[](std::max<std::size_t>(bytes, 64), std::align_val_t{64})));
+    }
+    /// A mapped array grown in place or moved by the kernel to room for cap values; false when
+    /// the array is not a mapping (or the system has no mremap): the caller copies.
+    bool grow_mapped(std::size_t cap) {
+#if defined(__linux__)
+        const std::size_t old = data_.get_deleter().mapped;
+        if (!old)
+            return false;
+        const std::size_t len = page_round(cap * element_size());
+        void* p = mremap(data_.get(), old, len, MREMAP_MAYMOVE);
+        if (p == MAP_FAILED)
+            throw std::bad_alloc();
+        (void)data_.release(); // the old address is gone with the move
+        data_ = Buffer(static_cast<std::byte*>(p), field_detail::Free{len});
+        return true;
+#else
+        (void)cap;
+        return false;
+#endif
     }
     template <class T> void check() const {
         if (!stored_)

@@ -141,7 +141,9 @@ void ParticleStore::drop_unconsumed() {
             f.set_unstored();
 }
 
-void ParticleStore::release_scratch() {
+void ParticleStore::release_spare() {
+    for (auto& f : fields_)
+        f.release_spare();
     scratch_ = {};
 }
 

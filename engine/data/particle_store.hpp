@@ -63,10 +63,11 @@ public:
     void check_room(double count, const std::string& what) const;
     /// Bytes per particle of the stored fields.
     std::size_t bytes_per_particle() const;
-    /// Drops the sort's scratch (after set-up). The fields keep their spare capacity: it is
-    /// never written (only new values are zeroed), so it holds no memory pages, while a copy to
-    /// an exact size would need the old and the new array at once.
-    void release_scratch();
+    /// After set-up: the sort's scratch goes, and the fields' pages past their values (of
+    /// particles set-up made and removed) go back to the system (Field::release_spare). The
+    /// capacity itself stays: a copy to the exact size would need the old and the new array
+    /// at once, the set-up's peak.
+    void release_spare();
     /// Bytes held by all fields (for memory estimates).
     std::size_t bytes() const;
     /// Changes whenever particle indices change (add, permute): a module that keeps index

@@ -48,16 +48,6 @@ void release_free_heap() {
 #endif
 }
 
-/// Blocks of 4 MiB and more (the particle fields as set-up grows them, snapshot copies) are
-/// mapped and unmapped whole instead of carved from the heap, so that a freed one goes back to
-/// the system at once. glibc's default threshold rises to the size of the largest block freed,
-/// after which set-up's outgrown field arrays stayed resident (5.8 MB on the benchmark dam
-/// break, the set-up's peak) until the trim at its end. The step allocates no block that large.
-void map_large_blocks() {
-#if defined(__GLIBC__)
-    mallopt(M_MMAP_THRESHOLD, 256 << 10);
-#endif
-}
 } // namespace
 
 Simulation::Simulation(const Registry& registry, Config config, RunOptions options)
@@ -166,7 +156,6 @@ void Simulation::order_modules(Section c) {
 }
 
 void Simulation::setup() {
-    map_large_blocks();
     for (const auto& o : options_.overrides)
         config_.set(o);
     Section root = config_.root();
@@ -228,7 +217,7 @@ void Simulation::setup() {
     if (!std::isfinite(dt_initial_) || !(dt_initial_ > 0))
         throw Error(config_.file() + ": no enabled module gives an initial time step");
     dt_ = dt_initial_;
-    store_.release_scratch();
+    store_.release_spare();
     release_free_heap();
     global("dt_initial") = dt_initial_;
     global("dt_next") = dt_initial_;
