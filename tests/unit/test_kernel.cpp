@@ -51,5 +51,10 @@ TEST_CASE("two-particle momentum exchange is equal and opposite") {
     // round-off. Each term is built from sign-symmetric float products, so the bound is exact.
     CHECK((ti.accel + tj.accel).norm() == 0.0f);
     CHECK(ti.accel.norm() > 0.0f);
-    CHECK(vi.dot(dx.cast<float>()) - vj.dot(dx.cast<float>()) < 0.0f);
+    // The artificial viscosity takes part (the pair approaches): without it the force differs.
+    SphParams no_av = p;
+    no_av.alpha_h = no_av.beta_h = 0;
+    const SphPairTerms t0 =
+        sph_pair(SphConst(no_av, w), dxf, vi, vj, 1003.f, 998.f, 41.f, -12.f, true, true);
+    CHECK((t0.accel - ti.accel).norm() > 1e-3f * ti.accel.norm());
 }

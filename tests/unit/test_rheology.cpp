@@ -114,11 +114,18 @@ TEST_CASE("shear-rate magnitude: simple shear gives the rate, rotation and expan
 }
 
 TEST_CASE("SPH velocity gradient of a linear field on a lattice") {
-    // Unit lattice, h = sqrt(3): the lattice sum -sum F r (x) r is 0.99746 I (quadrature error of
-    // the gradient moment, computed independently), so a linear field's gradient comes out as
-    // 0.99746 A: checked to 1e-3 of |A| around that, which float round-off stays far below.
+    // Unit lattice, h = sqrt(3). The SPH gradient of v = A x at the origin is A M with the
+    // lattice's gradient moment M = -sum_j F(r_j) x_j x_j^T, which the continuum makes I. M is
+    // summed here in double, on its own: the lattice is cubic, so M = m I to round-off, and m
+    // differs from 1 by the quadrature error of the kernel sum (0.25 % at this h; 1 % bounds it
+    // for any support of over 100 points).
     const double h = std::sqrt(3.0);
     WendlandC2 w(h);
+    Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+    lattice(h, [&](const Vec3d& xj, double r) { M -= w.grad_factor(r) * xj * xj.transpose(); });
+    const double m = M(0, 0);
+    CHECK((M - m * Eigen::Matrix3d::Identity()).norm() < 1e-12);
+    CHECK(std::abs(m - 1.0) < 0.01);
     Mat3f A;
     A << 0.1f, 2.0f, -0.3f, 0.5f, -0.2f, 1.0f, 0.0f, 0.4f, 0.1f;
     Mat3f G = Mat3f::Zero();
@@ -126,7 +133,9 @@ TEST_CASE("SPH velocity gradient of a linear field on a lattice") {
         const Vec3f vj = A * xj.cast<float>(); // v_i = 0 at the origin
         add_gradient_term(G, static_cast<float>(w.grad_factor(r)), vj, (-xj).cast<float>());
     });
-    CHECK((G - 0.99746f * A).norm() <= 1e-3 * A.norm());
+    // The float sum of about 170 terms against the double one: 1e-5 of |A| bounds its round-off
+    // (n eps |terms| ~ 1e-5), while a wrong sign, factor or transpose is off by O(|A|).
+    CHECK((G.cast<double>() - A.cast<double>() * M).norm() <= 1e-5 * A.norm());
     // A pure rotation has no shear rate in the SPH estimate either.
     Mat3f rot = Mat3f::Zero();
     rot(0, 1) = -1.0f;
