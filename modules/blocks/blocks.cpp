@@ -646,15 +646,16 @@ public:
         metrics_.load(r);
     }
 
-    /// Per-slot tables of kMaxContacts entries of which count[s] are used: only those are
-    /// saved (a checkpoint of the whole tables would be mostly unused entries).
+    /// Tables of a row of kMaxContacts entries per surface slot (row_), of which count[s] are
+    /// used: only those are saved (a checkpoint of the whole tables would be mostly unused
+    /// entries).
     template <class T>
     void put_packed(StateWriter& w, const std::string& key, const std::vector<T>& table,
                     const std::vector<int>& count) const {
         std::vector<T> used;
         for (std::size_t s = 0; s < count.size(); ++s)
             for (int q = 0; q < count[s]; ++q)
-                used.push_back(table[row_[s] * kMaxContacts + std::size_t(q)]);
+                used.push_back(table[at(std::uint32_t(s), q)]);
         w.put(key, used);
         w.put(key + ".count", count);
         w.put(key + ".rows", table.size());
@@ -676,7 +677,7 @@ public:
                                   (std::size_t(row_[s]) + 1) * kMaxContacts > rows)))
                 r.fail(key, "does not match its counts");
             for (int q = 0; q < count[s]; ++q)
-                table[row_[s] * kMaxContacts + std::size_t(q)] = used[k++];
+                table[at(std::uint32_t(s), q)] = used[k++];
         }
     }
 
