@@ -9,7 +9,8 @@
 // forces are summed, solves (I - c A(eta)) v = v^base + c accel (c = dt/2 in the predictor, dt
 // in the corrector) and adds the viscous acceleration (v - v*)/c to accel, so the integrator
 // takes the implicit velocity. Enabled by a [fluid.rheology] table; without one the module adds
-// nothing to the step.
+// nothing to the step. The pair terms of both passes are the SIMD kernels of hbp_batch.hpp on
+// the batched pair driver (gather_batched).
 #include "hbp/hbp_batch.hpp"
 #include "hbp/rheology.hpp"
 #include "hbp/viscous_solver.hpp"
