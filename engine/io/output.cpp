@@ -188,7 +188,8 @@ void write_dataset(hid_t loc, const std::string& name, FieldType type, std::size
     // raised the benchmark dam break's peak by 2 MB). An empty dataset stays contiguous (it has
     // no data to checksum, and a chunk may not exceed a fixed zero extent).
     const std::size_t row_bytes = comps * H5Tget_size(native(type));
-    const std::size_t chunk_rows = std::clamp<std::size_t>((1u << 18) / row_bytes, 1, rows);
+    const std::size_t chunk_rows =
+        rows > 0 ? std::clamp<std::size_t>((1u << 18) / row_bytes, 1, rows) : 0;
     if (rows > 0) {
         hsize_t chunk[2] = {chunk_rows, comps};
         if (H5Pset_chunk(dcpl, rank, chunk) < 0 || H5Pset_fletcher32(dcpl) < 0)
