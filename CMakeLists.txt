@@ -83,6 +83,44 @@ endif()
 find_package(TBB REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
+# HDF5 from its static archive where it links: Debian's libhdf5_serial.so needs libcurl, and with
+# it OpenSSL, GnuTLS, Kerberos, LDAP and some thirty more libraries (for its S3 driver, which sabo
+# never uses), 6 MB of resident memory in every sabo process before it reads a case. The archive
+# is not position-independent, so it cannot go into libsabo_engine.so: the engine leaves HDF5's
+# symbols undefined and every executable that links the engine links the archive after it
+# (engine/CMakeLists.txt), so the library binds to the executable's copy. Off, or where the
+# archive does not link, the shared library as before.
+option(SABO_HDF5_STATIC "Link HDF5's static archive into the executables" ON)
+set(SABO_HDF5_ARCHIVE "")
+if(SABO_HDF5_STATIC)
+  set(_h5_dirs "")
+  foreach(l ${HDF5_C_LIBRARIES})
+    get_filename_component(d "${l}" DIRECTORY)
+    list(APPEND _h5_dirs "${d}")
+  endforeach()
+  find_library(SABO_HDF5_A NAMES libhdf5.a libhdf5_serial.a PATHS ${_h5_dirs} NO_DEFAULT_PATH)
+  find_library(SABO_SZ_LIB NAMES sz)
+  find_library(SABO_Z_LIB NAMES z)
+  if(SABO_HDF5_A AND SABO_SZ_LIB AND SABO_Z_LIB)
+    include(CheckCSourceCompiles)
+    set(CMAKE_REQUIRED_INCLUDES ${HDF5_INCLUDE_DIRS})
+    set(CMAKE_REQUIRED_LIBRARIES ${SABO_HDF5_A} ${SABO_SZ_LIB} ${SABO_Z_LIB} m ${CMAKE_DL_LIBS})
+    check_c_source_compiles("
+      #include <hdf5.h>
+      int main(void) {
+        hid_t f = H5Fcreate(\"x.h5\", H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+        return H5Fclose(f) < 0;
+      }" SABO_HDF5_ARCHIVE_LINKS)
+    unset(CMAKE_REQUIRED_INCLUDES)
+    unset(CMAKE_REQUIRED_LIBRARIES)
+    if(SABO_HDF5_ARCHIVE_LINKS)
+      set(SABO_HDF5_ARCHIVE ${SABO_HDF5_A} ${SABO_SZ_LIB} ${SABO_Z_LIB} m ${CMAKE_DL_LIBS})
+    endif()
+  endif()
+  if(NOT SABO_HDF5_ARCHIVE)
+    message(STATUS "sabo: HDF5's static archive not found or does not link: the shared library")
+  endif()
+endif()
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)

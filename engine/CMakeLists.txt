@@ -16,7 +16,18 @@ target_include_directories(sabo_engine PUBLIC ${PROJECT_SOURCE_DIR}/engine)
 target_include_directories(sabo_engine SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(sabo_engine
   PUBLIC TBB::tbb Eigen3::Eigen spdlog::spdlog tomlplusplus::tomlplusplus
-  PRIVATE ${HDF5_C_LIBRARIES} ${CMAKE_DL_LIBS})
+  PRIVATE ${CMAKE_DL_LIBS})
+if(SABO_HDF5_ARCHIVE)
+  # HDF5 from the archive (top-level CMakeLists.txt): its symbols stay undefined here and each
+  # executable that links the engine links the archive after it; shared libraries (plugins)
+  # that link the engine do not, they bind to the executable's copy too.
+  foreach(l ${SABO_HDF5_ARCHIVE})
+    target_link_libraries(sabo_engine INTERFACE
+      "$<$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>:${l}>")
+  endforeach()
+else()
+  target_link_libraries(sabo_engine PRIVATE ${HDF5_C_LIBRARIES})
+endif()
 target_compile_definitions(sabo_engine PUBLIC SABO_VERSION="${PROJECT_VERSION}"
   SABO_BUILD_TYPE="${CMAKE_BUILD_TYPE}" SABO_COMPILER="${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION}"
   SABO_ARCH_BUILT="${SABO_ARCH_BUILT}" SABO_SOURCE_ID="${SABO_SOURCE_ID}")
