@@ -171,7 +171,6 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
     std::fill(order_.begin() + binned, order_.end(), Index(0));
     for (auto& o : offset_)
         std::fill(o.begin() + binned, o.end(), 0.0f);
-    const auto& dims = grid.dims();
     const Vec3d lo = grid.domain().lo, size = grid.cell_size();
     tbb::parallel_for(std::size_t(0), nch, [&](std::size_t ch) {
         std::uint32_t* off = chunk_counts_.data() + chunk_base_[ch];
@@ -183,9 +182,9 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
                 continue;
             const std::uint32_t slot = begin_[k] + off[k - klo]++;
             order_[slot] = static_cast<Index>(i);
-            const std::size_t cell = k / 2;
-            const std::size_t ic[3] = {cell % dims[0], (cell / dims[0]) % dims[1],
-                                       cell / (std::size_t(dims[0]) * dims[1])};
+            // The cell's coordinates as key_of found them (cell_of is linear(coords)), without
+            // the three integer divisions of unpacking k.
+            const auto ic = grid.coords(pos[i]);
             for (int a = 0; a < 3; ++a)
                 offset_[a][slot] =
                     static_cast<float>(pos[i][a] - (lo[a] + double(ic[a]) * size[a]));
@@ -204,8 +203,14 @@ int CellList::adjacent(std::size_t c, AdjacentCell (&out)[27]) const {
         [&](std::size_t cell, const Vec3d& shift, const int(&rel)[3]) {
             if (cell_begin(cell) == cell_end(cell))
                 return;
-            const long in[3] = {long(cell % dims[0]), long((cell / dims[0]) % dims[1]),
-                                long(cell / (std::size_t(dims[0]) * dims[1]))};
+            // The adjacent cell's coordinates from the centre's, wrapped as
+            // for_each_adjacent_cell wraps them: no integer division per cell (27 times three
+            // divisions were most of this function, called for every cell by every pair pass).
+            long in[3];
+            for (int x = 0; x < 3; ++x) {
+                in[x] = ic[x] + rel[x];
+                in[x] += in[x] < 0 ? dims[x] : in[x] >= dims[x] ? -long(dims[x]) : 0;
+            }
             AdjacentCell& a = out[na++];
             a.b = cell_begin(cell);
             a.f = fluid_end(cell);
@@ -217,6 +222,17 @@ int CellList::adjacent(std::size_t c, AdjacentCell (&out)[27]) const {
             }
         });
     return na;
+}
+
+bool CellList::fluid_near(std::size_t c) const {
+    const auto& dims = grid_.dims();
+    bool near = false;
+    for_each_adjacent_cell(int(c % dims[0]), int((c / dims[0]) % dims[1]),
+                           int(c / (std::size_t(dims[0]) * dims[1])),
+                           [&](std::size_t cell, const Vec3d&, const int(&)[3]) {
+                               near |= fluid_end(cell) > cell_begin(cell);
+                           });
+    return near;
 }
 
 } // namespace sabo

@@ -115,6 +115,9 @@ public:
 
     /// The non-empty cells around cell c in for_each_adjacent_cell order; returns how many.
     int adjacent(std::size_t c, AdjacentCell (&out)[27]) const;
+    /// Whether any of the cells around cell c (c included) holds a fluid particle: what
+    /// adjacent() would tell, at a fraction of its cost.
+    bool fluid_near(std::size_t c) const;
 
     /// Calls f(cell, shift, rel) for the 27 cells around cell (cx, cy, cz), in a fixed order;
     /// shift is what to add to a neighbour's position to get its periodic image next to the

@@ -103,13 +103,12 @@ void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
         for (std::size_t c = r.begin(); c < r.end(); ++c) {
             if (cl.cell_begin(c) == cl.cell_end(c))
                 continue;
-            const int na = cl.adjacent(c, adj);
             // Idle walls: with no fluid in any adjacent cell, a particle that sees only fluid
             // neighbours has none, so its pass is its begin and end alone: the same bits as the
-            // empty candidate search it skips (the valley's terrain far from the flow).
-            bool fluid_near = false;
-            for (int n = 0; n < na; ++n)
-                fluid_near |= adj[n].f > adj[n].b;
+            // empty candidate search it skips (the valley's terrain far from the flow). The
+            // cell's neighbourhood is looked at only when a particle needs it, and its list of
+            // adjacent cells built only for a particle with a search to do.
+            int na = -1, fluid_near = -1;
             for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
                 const Index i = order[a];
                 if (!k.active(i))
@@ -117,8 +116,13 @@ void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
                 typename Kernel::Acc acc;
                 k.begin(i, acc);
                 const bool fluid_only = k.fluid_only(i);
-                if (fluid_near || !fluid_only)
+                if (fluid_only && fluid_near < 0)
+                    fluid_near = cl.fluid_near(c) ? 1 : 0;
+                if (!fluid_only || fluid_near == 1) {
+                    if (na < 0)
+                        na = cl.adjacent(c, adj);
                     body(scratch, i, a, fluid_only, adj, na, acc);
+                }
                 k.end(i, acc);
             }
         }
@@ -191,9 +195,9 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
             const __m256 keep =
                 _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
                               _mm256_castsi256_ps(_mm256_and_si256(in_range, not_self)));
+            // No branch on an empty mask: about half the candidate vectors hold no neighbour,
+            // in no pattern a predictor learns, and the stores cost less than the mispredictions.
             const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
-            if (mask == 0)
-                continue;
             const __m256i perm = _mm256_cvtepu8_epi32(
                 _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
             const int n = part.n;

@@ -39,8 +39,9 @@ struct Rheology {
         if (model == Model::newtonian)
             return K;
         const double g = std::max(gd, kSmallRate);
-        // n = 1 gives pow(g, 0) = 1 exactly: hbp with tau_y = 0, n = 1 is Newtonian to the bit.
-        const double power = K * std::pow(g, n - 1);
+        // n = 1 is pow(g, 0) = 1 exactly, without the call (a percent of a debris step): hbp
+        // with tau_y = 0, n = 1 is Newtonian to the bit.
+        const double power = n == 1.0 ? K : K * std::pow(g, n - 1);
         if (tau_y == 0)
             return power;
         if (model == Model::hbp) {
