@@ -4,6 +4,7 @@
 #include "data/particle_store.hpp"
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -53,7 +54,10 @@ struct StepInfo {
 };
 
 class NodeContext;
+class PairPass;
 using NodeBody = std::function<void(NodeContext&)>;
+/// A pair node's pass on the node's context (neighbor/pair_pass.hpp).
+using PairFactory = std::function<std::unique_ptr<PairPass>(NodeContext&)>;
 
 struct NodeSpec {
     std::string name;   ///< module.verb
@@ -62,10 +66,20 @@ struct NodeSpec {
     PhaseMask phases = kBothPhases;
     std::vector<Access> access;
     NodeBody body;
+    /// A pair node: its pass over the cell list instead of a body. The engine runs it alone, or
+    /// fused with other pair nodes of the same cut-off into one candidate search (graph/fuse.hpp),
+    /// with the same results to the bit. pair_radius2 is the pass's radius2().
+    PairFactory pair;
+    float pair_radius2 = 0;
 
     NodeSpec& reads(const std::string& r) { return add(r, AccessMode::read); }
     NodeSpec& writes(const std::string& r) { return add(r, AccessMode::write); }
     NodeSpec& accumulates(const std::string& r) { return add(r, AccessMode::accumulate); }
+    NodeSpec& pair_pass(float radius2, PairFactory f) {
+        pair_radius2 = radius2;
+        pair = std::move(f);
+        return *this;
+    }
     NodeSpec& add(const std::string& r, AccessMode m) {
         access.push_back({r, m});
         return *this;

@@ -40,6 +40,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <concepts>
 #include <cstdint>
 
 #if defined(__AVX2__)
@@ -91,6 +92,13 @@ template <class Body> void for_cells(const CellList& cl, Body&& body) {
                       [&](const tbb::blocked_range<std::size_t>& r) { body(r); });
 }
 
+/// A kernel with start(i, acc, fluid_only) and idle(i, acc) in place of active and fluid_only.
+template <class Kernel>
+concept kStartForm = requires(const Kernel& k, Index i, typename Kernel::Acc& a, bool& f) {
+    { k.start(i, a, f) } -> std::convertible_to<bool>;
+    k.idle(i, a);
+};
+
 /// The skeleton of both drivers: parallel over cells, for each active particle i (CSR slot a)
 /// of a cell: the kernel's begin, body(scratch, i, a, fluid_only, adj, na, acc), its end.
 /// Scratch is per task (the batched driver's NeighborBatch).
@@ -111,13 +119,28 @@ void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
             int na = -1, fluid_near = -1;
             for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
                 const Index i = order[a];
-                if (!k.active(i))
-                    continue;
                 typename Kernel::Acc acc;
-                k.begin(i, acc);
-                const bool fluid_only = k.fluid_only(i);
-                if (fluid_only && fluid_near < 0)
-                    fluid_near = cl.fluid_near(c) ? 1 : 0;
+                bool fluid_only;
+                if constexpr (kStartForm<Kernel>) {
+                    // start() asks whether i is active and what it sees in one call; idle()
+                    // is its begin and end with no neighbours (the fused passes' form).
+                    if (!k.start(i, acc, fluid_only))
+                        continue;
+                    if (fluid_only && fluid_near < 0)
+                        fluid_near = cl.fluid_near(c) ? 1 : 0;
+                    if (fluid_only && fluid_near == 0) {
+                        k.idle(i, acc);
+                        continue;
+                    }
+                    k.begin(i, acc);
+                } else {
+                    if (!k.active(i))
+                        continue;
+                    k.begin(i, acc);
+                    fluid_only = k.fluid_only(i);
+                    if (fluid_only && fluid_near < 0)
+                        fluid_near = cl.fluid_near(c) ? 1 : 0;
+                }
                 if (!fluid_only || fluid_near == 1) {
                     if (na < 0)
                         na = cl.adjacent(c, adj);

@@ -2,6 +2,7 @@
 #include "runtime/simulation.hpp"
 
 #include "core/log.hpp"
+#include "graph/fuse.hpp"
 #include "io/checkpoint.hpp"
 #include "io/report.hpp"
 #include "runtime/signals.hpp"
@@ -103,6 +104,9 @@ void Simulation::read_engine_keys(Section root) {
     // Snapshots during the run are copied and written beside the step (true), or written from
     // the particles while the step waits (false: no copy, the memory of a case that must fit).
     output_overlap_ = c.boolean("output_overlap", true);
+    // Pair nodes that can share a candidate search run as one node (graph/fuse.hpp); false
+    // runs each alone, with the same results to the bit.
+    fuse_pairs_ = c.boolean("fuse_pairs", true);
     const auto names = c.strings("modules", kDefaultModules);
 
     Section d = root.table("domain");
@@ -238,6 +242,8 @@ std::size_t Simulation::remove_particles(const std::function<bool(Index)>& drop)
 
 void Simulation::build_graphs() {
     specs_ = decl_.nodes();
+    for (const auto& name : prepare_pair_nodes(specs_, cells_, fuse_pairs_))
+        log::info("engine: {} share one neighbour search (case.fuse_pairs)", name);
     std::set<std::string> external = decl_.external();
     external.insert(global_res("dt"));
     external.insert(global_res("time"));

@@ -179,6 +179,7 @@ private:
     double end_time_ = 1;
     double output_interval_ = 0.1;
     bool output_overlap_ = true;
+    bool fuse_pairs_ = true;
     double sample_interval_ = 0.1;
     std::int64_t sort_interval_ = 10;
     double time_ = 0, dt_ = 0, dt_initial_ = 0;

@@ -20,7 +20,7 @@
 #include "io/output.hpp"
 #include "module/registry.hpp"
 #include "neighbor/kernel.hpp"
-#include "neighbor/pair_loop.hpp"
+#include "neighbor/pair_pass.hpp"
 #include "runtime/simulation.hpp"
 
 #include <tbb/parallel_reduce.h>
@@ -166,7 +166,8 @@ public:
             sr.reads(field_res("pressure"));
         if (form_ == Form::stress)
             sr.writes(struct_res("hbp.stress"));
-        sr.body = [this](NodeContext& c) { strain_rate(c); };
+        sr.pair_pass(static_cast<float>(kernel_.support() * kernel_.support()),
+                     [this](NodeContext& c) { return strain_rate(c); });
 
         if (implicit_) {
             declare_solve(d);
@@ -301,7 +302,7 @@ public:
                                  {"last_iterations", st.last_iterations},
                                  {"last_residual", st.last_residual},
                                  {"neighbours_per_row",
-                                  sys_.rows() ? double(sys_.entries()) / double(sys_.rows()) : 0.0},
+                                  sys_.rows() ? double(sys_.filled()) / double(sys_.rows()) : 0.0},
                                  {"series", "viscous_solver.csv"}});
         }
         if (std::isfinite(r_.eta_max)) {
@@ -454,7 +455,9 @@ private:
         }
     };
 
-    void strain_rate(NodeContext& c) {
+    /// hbp.strain_rate: its pass (the engine runs it alone or sharing sph.forces' search), and
+    /// after it the rows' coefficients and the statistics (strain_rate_end).
+    std::unique_ptr<PairPass> strain_rate(NodeContext& c) {
         const std::size_t n = c.size();
         if (form_ == Form::stress && stress_.size() < n)
             stress_.resize(n); // grows only when the particle count grows (never in a run)
@@ -479,24 +482,30 @@ private:
         if (implicit_) {
             start_rows(kind);
             const auto k = make(std::true_type{});
-            gather_batched(sim_->cells(), k);
-            if (sys_.entries() > sys_.col.size()) {
-                // The rows did not fit: room for them and 1/8 more (the neighbour count grows
-                // with compression), then build again. The old arrays go first, so the peak is
-                // the new size alone.
-                const std::uint64_t need = sys_.entries() + sys_.entries() / 8;
-                std::vector<std::uint32_t>().swap(sys_.col);
-                std::vector<float>().swap(sys_.coef);
-                sys_.col.resize(need);
-                sys_.coef.resize(need);
-                sys_.used = 0;
-                gather_batched(sim_->cells(), k);
-            }
-            finish_rows(c.read<float>(viscosity_), rho_in);
-        } else {
-            gather_batched(sim_->cells(), make(std::false_type{}));
+            return make_pass(k, [this, &c, k] {
+                if (sys_.overflow) {
+                    // The rows did not fit: room for them and 1/8 more (the neighbour count
+                    // grows with compression), then build again, alone (its results are the
+                    // same bits as in a shared search). The old arrays go first, so the peak
+                    // is the new size alone.
+                    const std::uint64_t need = sys_.entries() + sys_.entries() / 8;
+                    std::vector<std::uint32_t>().swap(sys_.col);
+                    std::vector<float>().swap(sys_.coef);
+                    sys_.col.resize(need);
+                    sys_.coef.resize(need);
+                    sys_.begin_build();
+                    gather_batched(sim_->cells(), k);
+                }
+                finish_rows(c.read<float>(viscosity_), c.read<float>(rho_));
+                strain_rate_end(c);
+            });
         }
+        return make_pass(make(std::false_type{}), [this, &c] { strain_rate_end(c); });
+    }
 
+    void strain_rate_end(NodeContext& c) {
+        const std::size_t n = c.size();
+        const auto kind = c.read<std::uint8_t>(kind_);
         // Viscous limit and cap statistics, in a reduction whose result does not depend on
         // the partition (max with index tie-break, integer counts).
         const auto eta = c.read<float>(viscosity_);
@@ -640,7 +649,7 @@ private:
         s.row_len.resize(rows);
         s.kdiag.resize(rows);
         s.wall_rhs.resize(rows);
-        s.used = 0;
+        s.begin_build();
         if (s.col.empty()) {
             // First build: room for 60 % of a full kernel sphere of fluid neighbours a row; a
             // run whose rows need more (a deep fluid) grows them once to what they use (one

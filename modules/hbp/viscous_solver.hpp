@@ -19,6 +19,7 @@
 #include <tbb/parallel_reduce.h>
 #include <tbb/partitioner.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -38,18 +39,57 @@ struct ViscousSystem {
     std::vector<float> coef;            ///< g_ab while the rows are built, then k_ab
     std::vector<double> kdiag;          ///< sum_b k_ab + sum_w 2 k_aw
     std::vector<Vec3d> wall_rhs;        ///< sum_w 2 k_aw v_w
-    std::atomic<std::uint64_t> used{0}; ///< entries placed (may exceed col.size(): see place)
+    std::atomic<std::uint64_t> used{0}; ///< entries reserved (may exceed col.size(): see place)
+    std::uint64_t build = 0;            ///< which build the threads' stretches belong to
+    std::atomic<bool> overflow{false};  ///< a row did not fit: build again with more room
+
+    /// Each thread fills rows into a stretch of its own, kStretch entries taken at a time:
+    /// rows that one thread builds one after the other (neighbouring cells) lie side by side,
+    /// whichever threads run beside it, so the solve's products read them in order. (Rows taken
+    /// one at a time from a shared counter interleave two threads' rows entry by entry when both
+    /// build rows at once, and the solve then ran twice as long.)
+    static constexpr std::uint64_t kStretch = 1 << 14;
 
     std::size_t rows() const { return particle.size(); }
+    /// Entries reserved: the rows' and the unused ends of the stretches.
     std::uint64_t entries() const { return used.load(std::memory_order_relaxed); }
+    /// Entries in the rows.
+    std::uint64_t filled() const {
+        std::uint64_t n = 0;
+        for (const std::uint32_t l : row_len)
+            n += l;
+        return n;
+    }
+    /// Starts a build of the rows (before the pass that places them).
+    void begin_build() {
+        used = 0;
+        overflow = false;
+        ++build;
+    }
 
     /// Reserves n entries of row a in the shared arrays (any thread); false if they do not fit
     /// (the build is then repeated with room for entries()).
     bool place(std::uint32_t a, std::uint32_t n, std::uint64_t& offset) {
-        offset = used.fetch_add(n, std::memory_order_relaxed);
+        struct Stretch {
+            const ViscousSystem* sys = nullptr;
+            std::uint64_t build = 0, at = 0, end = 0;
+        };
+        static thread_local Stretch st;
+        if (st.sys != this || st.build != build || st.at + n > st.end) {
+            const std::uint64_t take = std::max<std::uint64_t>(kStretch, n);
+            st.sys = this;
+            st.build = build;
+            st.at = used.fetch_add(take, std::memory_order_relaxed);
+            st.end = st.at + take;
+        }
+        offset = st.at;
+        st.at += n;
         row_begin[a] = offset;
         row_len[a] = n;
-        return offset + n <= col.size();
+        const bool fits = offset + n <= col.size();
+        if (!fits)
+            overflow.store(true, std::memory_order_relaxed);
+        return fits;
     }
 };
 

@@ -4,7 +4,7 @@
 
 #include "boundary/wall_geometry.hpp"
 #include "core/log.hpp"
-#include "neighbor/pair_loop.hpp"
+#include "neighbor/pair_pass.hpp"
 #include "runtime/simulation.hpp"
 
 #include <tbb/parallel_for.h>
@@ -133,7 +133,7 @@ public:
             .accumulates(field_res("accel"))
             .writes(field_res("drho"))
             .writes(field_res("cv"))
-            .body = [this](NodeContext& c) { forces(c); };
+            .pair_pass(support2(), [this](NodeContext& c) { return forces(c); });
     }
 
     /// Before any particle: how much of each fill lies where the boundary module removes
@@ -318,9 +318,12 @@ private:
         }
     };
 
-    void forces(NodeContext& c) {
+    float support2() const { return static_cast<float>(kernel_.support() * kernel_.support()); }
+
+    /// sph.forces: its pass (the engine runs it alone or sharing hbp.strain_rate's search).
+    std::unique_ptr<PairPass> forces(NodeContext& c) {
         const auto vel = c.read<Vec3f>(velocity_);
-        ForceKernel k{consts_,
+        return make_pass(ForceKernel{consts_,
                       c.read<std::uint8_t>(kind_),
                       reinterpret_cast<const float*>(vel.data()),
                       c.read<float>(rho_).data(),
@@ -328,9 +331,7 @@ private:
                       c.accum<Vec3f>(accel_),
                       c.write<float>(drho_),
                       c.write<float>(cv_),
-                      p_.gravity.cast<float>(),
-                      static_cast<float>(kernel_.support() * kernel_.support())};
-        gather_batched(sim_->cells(), k);
+                                     p_.gravity.cast<float>(), support2()});
     }
 
     SphParams p_;

@@ -5,7 +5,8 @@ viscosity, also on 3 threads), and a rigid block in water (fluid force, contacts
 with and without an HBP fluid, explicit and implicit), bonded
 blocks without fluid through their first breaks (the cantilever) and with water striking them,
 both also with the DEM sub-cycle. Snapshots written from the store (case.output_overlap =
-false) are the same as the copies written beside the steps.
+false) are the same as the copies written beside the steps, and pair nodes run each alone
+(case.fuse_pairs = false) give the same bits as sharing one neighbour search.
 The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
 import os
 
@@ -55,6 +56,9 @@ subcycle = ["--set", "blocks.subcycle=true"]
 # case.output_overlap = false: every snapshot written from the particles while the step waits;
 # the same files as the copies written beside the steps.
 direct = ["--set", "case.output_overlap=false"]
+# Each pair node alone (case.fuse_pairs = false) against hbp.strain_rate and sph.forces sharing
+# one neighbour search: the same bits.
+nofuse = ["--set", "case.fuse_pairs=false"]
 runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
@@ -63,13 +67,16 @@ for label, args, extra in (
         ("t1_direct", dambreak + direct, ["--threads", "1"]),
         ("hbp_t1_graph", debris, ["--threads", "1"]), ("hbp_t2_graph", debris, ["--threads", "2"]),
         ("hbp_t2_staged", debris, ["--threads", "2", "--executor", "staged"]),
+        ("hbp_t2_nofuse", debris + nofuse, ["--threads", "2"]),
         ("hbps_t1_graph", debris + stress, ["--threads", "1"]),
         ("hbps_t2_graph", debris + stress, ["--threads", "2"]),
         ("hbpi_t1_graph", debris_implicit, ["--threads", "1"]),
         ("hbpi_t3_graph", debris_implicit, ["--threads", "3"]),
         ("hbpi_t2_staged", debris_implicit, ["--threads", "2", "--executor", "staged"]),
+        ("hbpi_t1_nofuse", debris_implicit + nofuse, ["--threads", "1"]),
         ("blkhi_t1_graph", blocks_hbp_implicit, ["--threads", "1"]),
         ("blkhi_t2_staged", blocks_hbp_implicit, ["--threads", "2", "--executor", "staged"]),
+        ("blkhi_t2_nofuse", blocks_hbp_implicit + nofuse, ["--threads", "2"]),
         ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
         ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
         ("blk_t1_direct", blocks + direct, ["--threads", "1"]),
@@ -95,11 +102,23 @@ def snapshot(d, k):
 
 
 import glob
+import json
+# The fused runs did fuse (one profile entry for the shared search) and the others did not, or
+# the comparisons above would compare a code path with itself.
+for fused, alone in (("hbp_t1_graph", "hbp_t2_nofuse"), ("hbpi_t1_graph", "hbpi_t1_nofuse"),
+                     ("blkhi_t1_graph", "blkhi_t2_nofuse")):
+    with open(runs[fused] + "/run.json") as f:
+        pf = json.load(f)["profile"]
+    with open(runs[alone] + "/run.json") as f:
+        pa = json.load(f)["profile"]
+    c.check("hbp.strain_rate+sph.forces" in pf and "sph.forces" not in pf,
+            f"{fused}: hbp.strain_rate and sph.forces share one node")
+    c.check("hbp.strain_rate" in pa and "sph.forces" in pa, f"{alone}: two nodes")
 for base, others in (("t1_graph", ("t2_graph", "t2_staged", "t1_direct")),
-                     ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged")),
+                     ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged", "hbp_t2_nofuse")),
                      ("hbps_t1_graph", ("hbps_t2_graph",)),
-                     ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t2_staged")),
-                     ("blkhi_t1_graph", ("blkhi_t2_staged",)),
+                     ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t2_staged", "hbpi_t1_nofuse")),
+                     ("blkhi_t1_graph", ("blkhi_t2_staged", "blkhi_t2_nofuse")),
                      ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged", "blk_t1_direct")),
                      ("blkh_t1_graph", ("blkh_t2_graph",)),
                      ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),
