@@ -62,9 +62,12 @@ struct ViscousSystem {
     }
     /// Starts a build of the rows (before the pass that places them).
     void begin_build() {
+        // A number no other build in the process had, of this system or of one that lived at
+        // the same address before: a thread's stretch is never taken for this build's.
+        static std::atomic<std::uint64_t> builds{0};
         used = 0;
         overflow = false;
-        ++build;
+        build = 1 + builds.fetch_add(1, std::memory_order_relaxed);
     }
 
     /// Reserves n entries of row a in the shared arrays (any thread); false if they do not fit
