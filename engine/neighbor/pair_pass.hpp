@@ -68,7 +68,6 @@ public:
     }
     void run_alone(const CellList& cl) const override { gather_batched(cl, k_); }
     void finish() override { finish_(); }
-    const Kernel& kernel() const { return k_; }
 
 private:
     Kernel k_;

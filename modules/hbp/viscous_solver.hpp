@@ -74,13 +74,11 @@ struct ViscousSystem {
     /// (the build is then repeated with room for entries()).
     bool place(std::uint32_t a, std::uint32_t n, std::uint64_t& offset) {
         struct Stretch {
-            const ViscousSystem* sys = nullptr;
-            std::uint64_t build = 0, at = 0, end = 0;
+            std::uint64_t build = 0, at = 0, end = 0; // build: unique in the process
         };
         static thread_local Stretch st;
-        if (st.sys != this || st.build != build || st.at + n > st.end) {
+        if (st.build != build || st.at + n > st.end) {
             const std::uint64_t take = std::max<std::uint64_t>(kStretch, n);
-            st.sys = this;
             st.build = build;
             st.at = used.fetch_add(take, std::memory_order_relaxed);
             st.end = st.at + take;
