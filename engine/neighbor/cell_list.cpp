@@ -51,9 +51,10 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
     const std::size_t nb = 2 * grid.cell_count();
     const auto none = static_cast<std::uint32_t>(nb);
     begin_.assign(nb + 1, 0);
-    // A particle's bucket, computed where it is needed (three passes) rather than stored: four
-    // bytes per particle less, for a few floor operations.
+    // A particle's bucket, computed once (in the first pass) into slot_of_, which the count and
+    // the scatter read and the scatter then overwrites with the particle's slot.
     const Domain& dom = grid.domain();
+    slot_of_.resize(n);
     auto key_of = [&](std::size_t i) -> std::uint32_t {
         if (kind[i] == static_cast<std::uint8_t>(Kind::excluded) || !dom.inside(pos[i]))
             return none;
@@ -75,6 +76,7 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         std::uint32_t lo = none, hi = 0;
         for (std::size_t i = b; i < e; ++i) {
             const std::uint32_t k = key_of(i);
+            slot_of_[i] = k;
             if (k != none) {
                 lo = std::min(lo, k);
                 hi = std::max(hi, k);
@@ -122,7 +124,7 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         const std::uint32_t lo = chunk_lo_[ch];
         const std::size_t b = ch * chunk_size, e = std::min(n, b + chunk_size);
         for (std::size_t i = b; i < e; ++i)
-            if (const std::uint32_t k = key_of(i); k != none)
+            if (const std::uint32_t k = slot_of_[i]; k != none)
                 ++cnt[k - lo];
     });
 
@@ -177,11 +179,14 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
         const std::uint32_t klo = chunk_lo_[ch];
         const std::size_t b = ch * chunk_size, e = std::min(n, b + chunk_size);
         for (std::size_t i = b; i < e; ++i) {
-            const std::uint32_t k = key_of(i);
-            if (k == none)
+            const std::uint32_t k = slot_of_[i];
+            if (k == none) {
+                slot_of_[i] = kNoSlot;
                 continue;
+            }
             const std::uint32_t slot = begin_[k] + off[k - klo]++;
             order_[slot] = static_cast<Index>(i);
+            slot_of_[i] = slot;
             // The cell's coordinates as key_of found them (cell_of is linear(coords)), without
             // the three integer divisions of unpacking k.
             const auto ic = grid.coords(pos[i]);

@@ -107,6 +107,16 @@ public:
     std::size_t binned() const { return begin_.empty() ? 0 : begin_.back(); }
     std::size_t cells() const { return grid_.cell_count(); }
 
+    /// No CSR slot: the particle is excluded or outside a closed axis.
+    static constexpr std::uint32_t kNoSlot = 0xffffffffu;
+    /// Particle i's CSR slot (order()[slot_of(i)] == i), or kNoSlot.
+    std::uint32_t slot_of(Index i) const { return slot_of_[i]; }
+    /// The cell that CSR slot a lies in (a binary search over the cells' ranges).
+    std::size_t cell_of_slot(std::uint32_t a) const {
+        const auto it = std::upper_bound(begin_.begin(), begin_.end(), a);
+        return std::size_t(it - begin_.begin() - 1) / 2;
+    }
+
     /// Per CSR slot: the particle's position relative to its cell's lower corner, in float,
     /// one array per axis. order() and these arrays have kPad readable slots past binned()
     /// (index 0, offset 0), so SIMD loops may load whole vectors at a range's end.
@@ -133,6 +143,9 @@ private:
     std::vector<std::uint32_t> begin_; // CSR over buckets: size 2 cells + 1
     std::vector<Index> order_;
     std::vector<float> offset_[3];
+    // Per particle: its bucket while the list is built (computed once, read by the count and
+    // the scatter), then its CSR slot.
+    std::vector<std::uint32_t> slot_of_;
     std::vector<std::uint32_t> chunk_counts_;        // per chunk, counts over its span of buckets
     std::vector<std::uint32_t> chunk_lo_, chunk_hi_; // each chunk's span [lo, hi) of buckets
     std::vector<std::size_t> chunk_base_;            // where its counts start

@@ -42,6 +42,8 @@
 #include <bit>
 #include <concepts>
 #include <cstdint>
+#include <optional>
+#include <span>
 
 #if defined(__AVX2__)
 #include <immintrin.h>
@@ -99,11 +101,63 @@ concept kStartForm = requires(const Kernel& k, Index i, typename Kernel::Acc& a,
     k.idle(i, a);
 };
 
+/// A kernel that may name the only particles it can find active (subset(): a list in any
+/// order, or nullopt for all): the drivers then visit those instead of every cell
+/// (blocks.contacts and blocks.fluid see the block particles, a few thousand among the
+/// valley's 310,000).
+template <class Kernel>
+concept kSubset = requires(const Kernel& k) {
+    { k.subset() } -> std::convertible_to<std::optional<std::span<const Index>>>;
+};
+
+/// for_active_particles over a kernel's subset: the same calls for each particle as the walk
+/// over the cells makes, so the same bits (each i writes only its own state). Consecutive
+/// particles of one cell share its list of adjacent cells.
+template <class Scratch, class Kernel, class Body>
+void for_subset(const CellList& cl, const Kernel& k, std::span<const Index> subset, Body&& body) {
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, subset.size(), 64),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+            Scratch scratch;
+            AdjacentCell adj[27];
+            std::size_t cell = std::size_t(-1);
+            int na = -1, fluid_near = -1;
+            for (std::size_t q = r.begin(); q < r.end(); ++q) {
+                const Index i = subset[q];
+                const std::uint32_t a = cl.slot_of(i);
+                if (a == CellList::kNoSlot || !k.active(i))
+                    continue;
+                if (const std::size_t c = cl.cell_of_slot(a); c != cell) {
+                    cell = c;
+                    na = fluid_near = -1;
+                }
+                typename Kernel::Acc acc;
+                k.begin(i, acc);
+                const bool fluid_only = k.fluid_only(i);
+                if (fluid_only && fluid_near < 0)
+                    fluid_near = cl.fluid_near(cell) ? 1 : 0;
+                if (!fluid_only || fluid_near == 1) {
+                    if (na < 0)
+                        na = cl.adjacent(cell, adj);
+                    body(scratch, i, a, fluid_only, adj, na, acc);
+                }
+                k.end(i, acc);
+            }
+        });
+}
+
 /// The skeleton of both drivers: parallel over cells, for each active particle i (CSR slot a)
 /// of a cell: the kernel's begin, body(scratch, i, a, fluid_only, adj, na, acc), its end.
 /// Scratch is per task (the batched driver's NeighborBatch).
 template <class Scratch, class Kernel, class Body>
 void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
+    if constexpr (kSubset<Kernel>) {
+        static_assert(!kStartForm<Kernel>, "a subset kernel has active() and fluid_only()");
+        if (const std::optional<std::span<const Index>> subset = k.subset()) {
+            for_subset<Scratch>(cl, k, *subset, body);
+            return;
+        }
+    }
     const Index* order = cl.order().data();
     for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
         Scratch scratch;
@@ -315,6 +369,11 @@ template <class Kernel> struct PairsOfBatch {
     bool active(Index i) const { return k.active(i); }
     bool fluid_only(Index i) const { return k.fluid_only(i); }
     float radius2() const { return r2; }
+    std::optional<std::span<const Index>> subset() const
+        requires kSubset<Kernel>
+    {
+        return k.subset();
+    }
     void begin(Index i, Acc& a) const { k.begin(i, a); }
     void batch(Index i, Acc& a, const NeighborBatch::Part& p, int) const {
         for (int n = 0; n < p.n; ++n)
@@ -382,6 +441,63 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
             }
         }
     };
+#if defined(__AVX2__)
+    if constexpr (!offsets) {
+        // The double test behind a float one: eight candidates at a time from the cells' float
+        // offsets against a radius a little longer than the kernel's (by 1e-4 of a cell, far
+        // above the offsets' rounding), and the exact test above only for those that pass, in
+        // the same order: the same pairs, bit for bit, at a fraction of the cost when the
+        // radius is short (the contact search at sqrt(3) dp tests about 30 cells' particles
+        // for each neighbour it finds).
+        const double rpre = std::sqrt(r2max) + 1e-4 * size.maxCoeff();
+        const float r2pre = static_cast<float>(rpre * rpre);
+        auto filtered = [&](Scratch&, Index i, std::uint32_t a, bool fluid_only,
+                            const AdjacentCell* adj, int na, typename Kernel::Acc& acc) {
+            const Vec3d xi = pos[i];
+            const float o[3] = {off[0][a], off[1][a], off[2][a]};
+            const __m256 ox = _mm256_set1_ps(o[0]), oy = _mm256_set1_ps(o[1]),
+                         oz = _mm256_set1_ps(o[2]);
+            const __m256 rmax = _mm256_set1_ps(r2pre);
+            const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            for (int n = 0; n < na; ++n) {
+                if (box_distance2(o, adj[n], size) >= r2max)
+                    continue;
+                const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
+                const Vec3d& shift = adj[n].shift;
+                const __m256 dxv = _mm256_set1_ps(adj[n].d[0]), dyv = _mm256_set1_ps(adj[n].d[1]),
+                             dzv = _mm256_set1_ps(adj[n].d[2]);
+                for (std::uint32_t s = adj[n].b; s < e; s += 8) {
+                    const __m256 x =
+                        _mm256_add_ps(_mm256_sub_ps(ox, _mm256_loadu_ps(off[0] + s)), dxv);
+                    const __m256 y =
+                        _mm256_add_ps(_mm256_sub_ps(oy, _mm256_loadu_ps(off[1] + s)), dyv);
+                    const __m256 z =
+                        _mm256_add_ps(_mm256_sub_ps(oz, _mm256_loadu_ps(off[2] + s)), dzv);
+                    const __m256 r2 = _mm256_add_ps(
+                        _mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
+                        _mm256_mul_ps(z, z));
+                    const __m256i in_range =
+                        _mm256_cmpgt_epi32(_mm256_set1_epi32(int(e - s)), lane);
+                    unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(_mm256_and_ps(
+                        _mm256_cmp_ps(r2, rmax, _CMP_LT_OQ), _mm256_castsi256_ps(in_range))));
+                    while (mask) {
+                        const std::uint32_t b = s + std::uint32_t(std::countr_zero(mask));
+                        mask &= mask - 1;
+                        const Index j = order[b];
+                        if (j == i)
+                            continue;
+                        const Vec3d dx = (xi - pos[j]) - shift;
+                        const double r2d = dx.squaredNorm();
+                        if (r2d < r2max)
+                            k.pair(i, j, dx, r2d, acc);
+                    }
+                }
+            }
+        };
+        for_active_particles<Scratch>(cl, k, filtered);
+        return;
+    }
+#endif
     for_active_particles<Scratch>(cl, k, body);
 }
 

@@ -283,6 +283,34 @@ std::string Simulation::describe_particle(std::size_t i) const {
     return b;
 }
 
+namespace {
+/// The first element of [b, e) of a field (comps values of T per particle) that is not finite
+/// and belongs to a particle of a kind in `mask`, or `none`. The range is first tested without
+/// a branch (the exponent bits of every value, kinds and all: a loop the compiler vectorizes),
+/// and scanned in order only where it holds such a value, so a healthy step costs one pass of
+/// loads over the fields.
+template <class T, int comps>
+std::size_t first_nonfinite(const std::byte* raw, const std::uint8_t* kind, KindMask mask,
+                            std::size_t b, std::size_t e, std::size_t none) {
+    using U = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
+    constexpr U exp = sizeof(T) == 4 ? U(0x7f800000u) : U(0x7ff0000000000000ull);
+    const U* v = reinterpret_cast<const U*>(raw);
+    U any = 0;
+    for (std::size_t i = b * comps; i < e * comps; ++i)
+        any |= U((v[i] & exp) == exp);
+    if (!any)
+        return none;
+    for (std::size_t i = b; i < e; ++i) {
+        if (!(mask & kind_bit(static_cast<Kind>(kind[i]))))
+            continue;
+        for (int k = 0; k < comps; ++k)
+            if ((v[i * comps + k] & exp) == exp)
+                return i;
+    }
+    return none;
+}
+} // namespace
+
 void Simulation::check_health() {
     const auto kind = store_.kinds();
     const std::size_t n = store_.size();
@@ -290,11 +318,18 @@ void Simulation::check_health() {
     for (FieldId f = 0; f < store_.field_count(); ++f) {
         const Field& fld = store_.field(f);
         const FieldType t = fld.spec().type;
-        if (!fld.stored() || !(t == FieldType::f32 || t == FieldType::f64 ||
-                               t == FieldType::vec3f || t == FieldType::vec3d))
+        using Test = std::size_t (*)(const std::byte*, const std::uint8_t*, KindMask, std::size_t,
+                                     std::size_t, std::size_t);
+        Test test = nullptr;
+        switch (t) {
+        case FieldType::f32: test = first_nonfinite<float, 1>; break;
+        case FieldType::f64: test = first_nonfinite<double, 1>; break;
+        case FieldType::vec3f: test = first_nonfinite<float, 3>; break;
+        case FieldType::vec3d: test = first_nonfinite<double, 3>; break;
+        default: break;
+        }
+        if (!fld.stored() || !test)
             continue;
-        const std::size_t comps = (t == FieldType::vec3f || t == FieldType::vec3d) ? 3 : 1;
-        const bool dbl = t == FieldType::f64 || t == FieldType::vec3d;
         const KindMask mask = fld.spec().kinds;
         const std::byte* raw = fld.raw();
         // The first such particle (a min over indices: the same for any thread count).
@@ -303,18 +338,7 @@ void Simulation::check_health() {
             [&](const tbb::blocked_range<std::size_t>& r, std::size_t first) {
                 if (first != kNone)
                     return first;
-                for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                    if (!(mask & kind_bit(static_cast<Kind>(kind[i]))))
-                        continue;
-                    bool ok = true;
-                    for (std::size_t k = 0; k < comps; ++k)
-                        ok &=
-                            dbl ? std::isfinite(reinterpret_cast<const double*>(raw)[i * comps + k])
-                                : std::isfinite(reinterpret_cast<const float*>(raw)[i * comps + k]);
-                    if (!ok)
-                        return i;
-                }
-                return kNone;
+                return test(raw, kind.data(), mask, r.begin(), r.end(), kNone);
             },
             [](std::size_t a, std::size_t b) { return std::min(a, b); });
         if (bad == kNone)

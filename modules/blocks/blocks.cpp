@@ -201,8 +201,10 @@ public:
                 d.field("viscosity",
                         {.type = FieldType::f32, .kinds = kind_bit(Kind::fluid), .output = true});
 
+        // The block particles are blocks.slots (blocks.contacts renews it after a re-sort).
         auto& f = d.node("fluid", stage::kForces)
                       .reads(struct_res("cell_list"))
+                      .reads(struct_res("blocks.slots"))
                       .reads(field_res("position"))
                       .reads(field_res("kind"))
                       .reads(field_res("velocity"))
@@ -219,6 +221,7 @@ public:
                 {.type = FieldType::vec3f, .kinds = kind_bit(Kind::fluid), .sortable = false});
             d.node("fluid_viscous", stage::kForces + 4)
                 .reads(struct_res("cell_list"))
+                .reads(struct_res("blocks.slots"))
                 .reads(field_res("position"))
                 .reads(field_res("kind"))
                 .reads(field_res("velocity"))
@@ -840,6 +843,12 @@ private:
         using Acc = Vec3f;
         /// dx and r2 bit for bit as sph.forces sees the pair (from the other side).
         static constexpr bool kCellOffsets = true;
+        /// The block particles alone, unless the walls' force is wanted too.
+        std::optional<std::span<const Index>> subset() const {
+            if (m.wall_force_)
+                return std::nullopt;
+            return std::span<const Index>(m.index_.data(), m.nslots_);
+        }
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
         }
@@ -877,6 +886,12 @@ private:
         float support2;
         using Acc = Vec3f;
         static constexpr bool kCellOffsets = true;
+        /// The block particles alone, unless the walls' force is wanted too.
+        std::optional<std::span<const Index>> subset() const {
+            if (m.wall_force_)
+                return std::nullopt;
+            return std::span<const Index>(m.index_.data(), m.nslots_);
+        }
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
         }
@@ -934,6 +949,10 @@ private:
         const std::vector<Eigen::Matrix3d>& frames;
         double r2max;
         struct Acc {};
+        /// Only block particles make contacts.
+        std::optional<std::span<const Index>> subset() const {
+            return std::span<const Index>(m.index_.data(), m.nslots_);
+        }
         bool active(Index i) const { return kind[i] == kBlock && m.surface_[slot[i]]; }
         double radius2() const { return r2max; }
         bool fluid_only(Index) const { return false; }

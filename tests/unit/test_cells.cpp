@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <set>
 #include <utility>
@@ -29,6 +30,30 @@ std::multiset<std::pair<Index, double>> brute_force(const Domain& d, const std::
     });
     return out;
 }
+
+/// Records the pairs a kernel is handed, in order, within its radius.
+struct Sequence {
+    std::vector<std::vector<std::pair<Index, double>>>* out;
+    double r2max;
+    using Acc = std::vector<std::pair<Index, double>>;
+    bool active(Index) const { return true; }
+    bool fluid_only(Index) const { return false; }
+    double radius2() const { return r2max; }
+    void begin(Index, Acc& a) const { a.clear(); }
+    void pair(Index, Index j, const Vec3d&, double r2, Acc& a) const { a.push_back({j, r2}); }
+    void end(Index i, const Acc& a) const { (*out)[i] = a; }
+};
+struct SubsetSequence : Sequence {
+    const std::vector<Index>* list;
+    std::optional<std::span<const Index>> subset() const { return *list; }
+};
+struct OffsetSequence : Sequence {
+    static constexpr bool kCellOffsets = true;
+};
+struct OffsetSubset : OffsetSequence {
+    const std::vector<Index>* list;
+    std::optional<std::span<const Index>> subset() const { return *list; }
+};
 
 void check_against_brute_force(const Domain& d, double radius) {
     CellGrid g(d, radius);
@@ -53,6 +78,14 @@ void check_against_brute_force(const Domain& d, double radius) {
     }
     CHECK(unordered == 0);
     CHECK(wrong_kind == 0);
+    // slot_of inverts order(), and cell_of_slot finds the cell a slot lies in.
+    long wrong_slot = 0;
+    for (Index i = 0; i < x.size(); ++i) {
+        const std::uint32_t a = cl.slot_of(i);
+        wrong_slot += a == CellList::kNoSlot || cl.order()[a] != i ||
+                      cl.cell_of_slot(a) != g.cell_of(x[i]);
+    }
+    CHECK(wrong_slot == 0);
     std::size_t pairs = 0;
     for (Index i = 0; i < x.size(); ++i) {
         std::multiset<std::pair<Index, double>> found;
@@ -116,6 +149,51 @@ void check_against_brute_force(const Domain& d, double radius) {
             fluid_wrong += kind[j] != 0;
     }
     CHECK(fluid_wrong == 0);
+
+    // A shorter reach: gather's float pre-test must hand over exactly the pairs, in exactly
+    // the order, of the plain double test (for_each_neighbor's cell and slot order, cut at the
+    // kernel's radius).
+    const double short2 = 0.3 * radius * radius;
+    std::vector<std::vector<std::pair<Index, double>>> seq(x.size());
+    gather(cl, std::span<const Vec3d>(x), Sequence{&seq, short2});
+    long seq_wrong = 0, seq_pairs = 0;
+    for (Index i = 0; i < x.size(); i += 5) {
+        std::vector<Index> expect;
+        cl.for_each_neighbor(i, x, [&](Index j, const Vec3d& dx, double) {
+            // gather's separation, (x_i - x_j) - shift, rounds differently from
+            // for_each_neighbor's x_i - (x_j + shift) across a periodic boundary: cut on the
+            // one gather uses.
+            const Vec3d shift = (x[i] - x[j]) - dx;
+            if (((x[i] - x[j]) - shift).squaredNorm() < short2)
+                expect.push_back(j);
+        });
+        seq_pairs += seq[i].size();
+        seq_wrong += seq[i].size() != expect.size();
+        for (std::size_t q = 0; q < std::min(expect.size(), seq[i].size()); ++q)
+            seq_wrong += seq[i][q].first != expect[q];
+    }
+    CHECK(seq_wrong == 0);
+    CHECK(seq_pairs > 0);
+
+    // A kernel that names a subset (here every third particle, in a shuffled order) is
+    // visited for those alone, each with exactly what the walk over all cells gives it; by
+    // both drivers.
+    std::vector<Index> subset;
+    for (Index i = 0; i < x.size(); i += 3)
+        subset.push_back(i);
+    std::shuffle(subset.begin(), subset.end(), std::mt19937(7));
+    std::vector<std::vector<std::pair<Index, double>>> sub(x.size());
+    gather(cl, std::span<const Vec3d>(x), SubsetSequence{{&sub, short2}, &subset});
+    std::vector<std::vector<std::pair<Index, double>>> all_b(x.size()), sub_b(x.size());
+    gather_pairs(cl, OffsetSequence{{&all_b, short2}});
+    gather_pairs(cl, OffsetSubset{{{&sub_b, short2}}, &subset});
+    long sub_wrong = 0;
+    for (Index i = 0; i < x.size(); ++i) {
+        const bool in = i % 3 == 0;
+        sub_wrong += in ? sub[i] != seq[i] : !sub[i].empty();
+        sub_wrong += in ? sub_b[i] != all_b[i] : !sub_b[i].empty();
+    }
+    CHECK(sub_wrong == 0);
 }
 
 } // namespace
