@@ -665,28 +665,16 @@ private:
     /// once every viscosity of the half-step is known.
     void finish_rows(std::span<const float> eta, std::span<const float> rho) {
         ViscousSystem& s = sys_;
-        // The rows' eta and rho in row order first, so that an entry reads them by its column
-        // (one indirection, not two); then per row the coefficients (a loop without a carried
-        // dependency, which the compiler vectorizes) and their sum in entry order.
-        row_eta_.resize(s.rows());
-        row_rho_.resize(s.rows());
         viscous_detail::pfor(s.rows(), [&](std::size_t a) {
-            row_eta_[a] = eta[s.particle[a]];
-            row_rho_[a] = rho[s.particle[a]];
-        });
-        const float* er = row_eta_.data();
-        const float* rr = row_rho_.data();
-        viscous_detail::pfor(s.rows(), [&](std::size_t a) {
-            const std::uint64_t e0 = s.row_begin[a];
-            const std::uint32_t len = s.row_len[a];
-            const float ei = er[a], ri = rr[a];
-            float* coef = s.coef.data() + e0;
-            const std::uint32_t* col = s.col.data() + e0;
-            for (std::uint32_t q = 0; q < len; ++q)
-                coef[q] = coef[q] * (ei + er[col[q]]) / (ri * rr[col[q]]);
+            const Index i = s.particle[a];
+            const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
             double sum = 0;
-            for (std::uint32_t q = 0; q < len; ++q)
-                sum += double(coef[q]);
+            for (std::uint64_t e = e0; e < e1; ++e) {
+                const Index j = s.particle[s.col[e]];
+                const float k = s.coef[e] * (eta[i] + eta[j]) / (rho[i] * rho[j]);
+                s.coef[e] = k;
+                sum += double(k);
+            }
             s.kdiag[a] += sum;
         });
     }
@@ -766,7 +754,6 @@ private:
     double tolerance_ = 1e-6;
     int max_iterations_ = 500;
     double dp_ = 1;
-    std::vector<float> row_eta_, row_rho_; // finish_rows' eta and rho in row order
     ViscousSystem sys_;
     std::vector<Vec3d> rhs_, x_;
     SolverWork work_;
