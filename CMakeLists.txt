@@ -124,6 +124,7 @@ endif()
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 add_subdirectory(engine)
 add_subdirectory(modules)
@@ -134,7 +135,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DI
 configure_file(engine/app/plot_script.cpp.in ${CMAKE_BINARY_DIR}/plot_script.cpp @ONLY)
 add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp engine/app/process.cpp
                     ${CMAKE_BINARY_DIR}/plot_script.cpp)
-target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11)
+target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 if(SABO_BUILD_TESTS)
   find_package(doctest REQUIRED)

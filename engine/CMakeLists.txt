@@ -16,7 +16,7 @@ target_include_directories(sabo_engine PUBLIC ${PROJECT_SOURCE_DIR}/engine)
 target_include_directories(sabo_engine SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(sabo_engine
   PUBLIC TBB::tbb Eigen3::Eigen spdlog::spdlog tomlplusplus::tomlplusplus
-  PRIVATE ${CMAKE_DL_LIBS})
+  PRIVATE ${CMAKE_DL_LIBS} nlohmann_json::nlohmann_json)
 if(SABO_HDF5_ARCHIVE)
   # HDF5 from the archive (top-level CMakeLists.txt): its symbols stay undefined here and each
   # executable that links the engine links the archive after it; shared libraries (plugins)

@@ -4,7 +4,7 @@
 # rendering, and Chromium for the report.
 set -euo pipefail
 pkgs=(build-essential cmake libtbb-dev libeigen3-dev libhdf5-dev libspdlog-dev libcli11-dev
-      doctest-dev libtomlplusplus-dev python3 python3-h5py python3-numpy
+      doctest-dev libtomlplusplus-dev nlohmann-json3-dev python3 python3-h5py python3-numpy
       python3-matplotlib)
 if [ "${1:-}" = test ]; then
   pkgs+=(python3-paraview xvfb xauth chromium fonts-dejavu-core)

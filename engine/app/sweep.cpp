@@ -6,6 +6,8 @@
 
 #include "core/error.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -20,107 +22,6 @@ namespace sabo {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-/// A reader for the JSON that sabo writes: finds one number by a path of object keys.
-class JsonCursor {
-public:
-    explicit JsonCursor(const std::string& s) : s_(s) {}
-
-    /// Value at `keys` below the current object (NaN if absent or not a number).
-    double number_at(const std::vector<std::string>& keys, std::size_t k = 0) {
-        ws();
-        if (k == keys.size()) {
-            if (peek() == '-' || std::isdigit(static_cast<unsigned char>(peek()))) {
-                std::size_t used = 0;
-                const double v = std::stod(s_.substr(i_), &used);
-                i_ += used;
-                return v;
-            }
-            skip_value();
-            return kNaN;
-        }
-        if (peek() != '{') {
-            skip_value();
-            return kNaN;
-        }
-        ++i_;
-        double found = kNaN;
-        while (true) {
-            ws();
-            if (peek() == '}') {
-                ++i_;
-                return found;
-            }
-            const std::string key = string();
-            ws();
-            expect(':');
-            if (key == keys[k])
-                found = number_at(keys, k + 1);
-            else
-                skip_value();
-            ws();
-            if (peek() == ',')
-                ++i_;
-        }
-    }
-
-private:
-    char peek() const { return i_ < s_.size() ? s_[i_] : '\0'; }
-    void ws() {
-        while (i_ < s_.size() && std::isspace(static_cast<unsigned char>(s_[i_])))
-            ++i_;
-    }
-    void expect(char c) {
-        if (peek() != c)
-            throw Error(std::string("run.json: expected '") + c + "' at offset " +
-                        std::to_string(i_));
-        ++i_;
-    }
-    std::string string() {
-        expect('"');
-        std::string out;
-        while (i_ < s_.size() && s_[i_] != '"') {
-            if (s_[i_] == '\\')
-                ++i_;
-            out += s_[i_++];
-        }
-        expect('"');
-        return out;
-    }
-    void skip_value() {
-        ws();
-        const char c = peek();
-        if (c == '"') {
-            string();
-        } else if (c == '{' || c == '[') {
-            const char close = c == '{' ? '}' : ']';
-            ++i_;
-            while (true) {
-                ws();
-                if (peek() == close) {
-                    ++i_;
-                    return;
-                }
-                if (c == '{') {
-                    string();
-                    ws();
-                    expect(':');
-                }
-                skip_value();
-                ws();
-                if (peek() == ',')
-                    ++i_;
-                else if (peek() != close)
-                    throw Error("run.json: malformed at offset " + std::to_string(i_));
-            }
-        } else {
-            while (i_ < s_.size() && !std::strchr(",}] \n\t\r", s_[i_]))
-                ++i_;
-        }
-    }
-    const std::string& s_;
-    std::size_t i_ = 0;
-};
 
 struct Criterion {
     std::string metric, op;
@@ -199,11 +100,22 @@ fig.savefig(sys.argv[2], dpi=120)
 } // namespace
 
 double json_metric(const std::string& json, const std::string& path) {
-    std::vector<std::string> keys{"metrics"};
-    std::stringstream ss(path);
-    for (std::string k; std::getline(ss, k, '.');)
-        keys.push_back(k);
-    return JsonCursor(json).number_at(keys);
+    nlohmann::json doc;
+    try {
+        doc = nlohmann::json::parse(json);
+    } catch (const nlohmann::json::exception& e) {
+        throw Error(std::string("run.json: ") + e.what());
+    }
+    // metrics.<path>, its keys split at the dots; NaN where a key is absent or the value is not
+    // a number (a metric a run does not have, e.g. no first_break_time).
+    const nlohmann::json* v = &doc;
+    std::stringstream ss("metrics." + path);
+    for (std::string k; std::getline(ss, k, '.');) {
+        if (!v->is_object() || !v->contains(k))
+            return kNaN;
+        v = &(*v)[k];
+    }
+    return v->is_number() ? v->get<double>() : kNaN;
 }
 
 int sweep(const SweepOptions& o) {

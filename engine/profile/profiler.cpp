@@ -3,6 +3,8 @@
 
 #include "io/output.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
@@ -76,18 +78,22 @@ std::string Profiler::table(std::int64_t step_ns) const {
 }
 
 void Profiler::write_trace(const std::filesystem::path& path) const {
+    // Chrome's trace event format: complete events ("X") in microseconds, one per node run.
+    // Each event is formatted by the JSON library (names escaped) and streamed, so a long run's
+    // trace costs its text and not a document tree of millions of objects.
     std::ostringstream o;
-    o << "{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n";
+    o << R"({"displayTimeUnit":"ms","traceEvents":[)" << "\n";
     bool first = true;
     for (const auto& v : events_)
         for (const auto& e : v) {
-            char buf[256];
-            std::snprintf(buf, sizeof buf,
-                          "%s{\"name\":\"%s\",\"cat\":\"node\",\"ph\":\"X\",\"ts\":%.3f,\"dur\":%."
-                          "3f,\"pid\":1,\"tid\":%d}",
-                          first ? "" : ",\n", stats_[e.slot].name.c_str(), (e.t0 - origin_) * 1e-3,
-                          (e.t1 - e.t0) * 1e-3, e.thread);
-            o << buf;
+            const nlohmann::json ev = {{"name", stats_[e.slot].name},
+                                       {"cat", "node"},
+                                       {"ph", "X"},
+                                       {"ts", (e.t0 - origin_) * 1e-3},
+                                       {"dur", (e.t1 - e.t0) * 1e-3},
+                                       {"pid", 1},
+                                       {"tid", e.thread}};
+            o << (first ? "" : ",\n") << ev.dump();
             first = false;
         }
     o << "\n]}\n";
