@@ -14,8 +14,8 @@ cmake --build build-sanitize -j"$(nproc)" --target sabo sabo_unit >> build-sanit
 echo "sabo: built build-sanitize/sabo (sanitizers)"
 SABO_SANITIZED_DIR="$PWD/build-sanitize" bash scripts/build.sh
 cd build
-# Left out here, to keep the suite within CI's 20 minutes: tests labelled known_failure (an
-# acceptance criterion not met yet, figures in README.md "Validation status"; 5 minutes) and long
-# (the valley's alpha runs, the pier's threshold bisection; tens of minutes). In build/:
-# `ctest -L known_failure`, `ctest -L long`.
+# Left out here, to keep the suite within CI's time: tests labelled long (the valley's alpha
+# runs, the pier's threshold bisection; tens of minutes) and known_failure (an acceptance
+# criterion not met yet, with its figures in README.md "Validation status"; none at present).
+# In build/: `ctest -L long`, `ctest -L known_failure`.
 ctest --output-on-failure --timeout 1200 -LE 'known_failure|long'

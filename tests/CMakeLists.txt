@@ -42,7 +42,3 @@ if(SABO_SANITIZED_DIR)
 endif()
 # Runs too long for CI's 20 minutes (README, "Tests and benchmark"): ctest -L long.
 set_tests_properties(valley_alpha pier_sweep PROPERTIES LABELS long TIMEOUT 3600)
-# Known failure (see issue notes and README "Validation status"): the surge front leads the
-# Koshizuka & Oka data by up to 0.21 m at 0.27-0.5 s. Kept with the acceptance band unchanged;
-# scripts/test.sh runs it and prints its figures without failing the suite.
-set_tests_properties(column_collapse PROPERTIES LABELS known_failure)

@@ -1,4 +1,5 @@
-"""Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1 and 2 threads,
+"""Determinism: dambreak for 200 steps gives bitwise-identical snapshots with 1, 2, 3, 4 and 7
+threads,
 and with the graph and the staged executor; so does the debris column with the hbp module
 (pressure-dependent yield stress, Coulomb base; Morris and stress-divergence forms; implicit
 viscosity, also on 3 threads), and a rigid block in water (fluid force, contacts with the floor,
@@ -63,6 +64,10 @@ runs = {}
 for label, args, extra in (
         ("t1_graph", dambreak, ["--threads", "1"]), ("t2_graph", dambreak, ["--threads", "2"]),
         ("t2_staged", dambreak, ["--threads", "2", "--executor", "staged"]),
+        # More threads than this machine's cores (oversubscribed is fine for determinism):
+        # other partitions of every parallel loop and other interleavings of the graph's nodes.
+        ("t3_graph", dambreak, ["--threads", "3"]), ("t4_graph", dambreak, ["--threads", "4"]),
+        ("t7_graph", dambreak, ["--threads", "7"]),
         # Snapshots written from the store (no copy) against the copied ones of t1_graph.
         ("t1_direct", dambreak + direct, ["--threads", "1"]),
         ("hbp_t1_graph", debris, ["--threads", "1"]), ("hbp_t2_graph", debris, ["--threads", "2"]),
@@ -72,6 +77,7 @@ for label, args, extra in (
         ("hbps_t2_graph", debris + stress, ["--threads", "2"]),
         ("hbpi_t1_graph", debris_implicit, ["--threads", "1"]),
         ("hbpi_t3_graph", debris_implicit, ["--threads", "3"]),
+        ("hbpi_t7_graph", debris_implicit, ["--threads", "7"]),
         ("hbpi_t2_staged", debris_implicit, ["--threads", "2", "--executor", "staged"]),
         ("hbpi_t1_nofuse", debris_implicit + nofuse, ["--threads", "1"]),
         ("blkhi_t1_graph", blocks_hbp_implicit, ["--threads", "1"]),
@@ -80,6 +86,7 @@ for label, args, extra in (
         ("blk_t1_graph", blocks, ["--threads", "1"]), ("blk_t2_graph", blocks, ["--threads", "2"]),
         ("blk_t2_staged", blocks, ["--threads", "2", "--executor", "staged"]),
         ("blk_t1_direct", blocks + direct, ["--threads", "1"]),
+        ("blk_t4_graph", blocks, ["--threads", "4"]),
         ("blkh_t1_graph", blocks_hbp, ["--threads", "1"]),
         ("blkh_t2_graph", blocks_hbp, ["--threads", "2"]),
         ("bnd_t1_graph", bonds, ["--threads", "1"]), ("bnd_t2_graph", bonds, ["--threads", "2"]),
@@ -90,7 +97,8 @@ for label, args, extra in (
         ("bnd_sc_t1_graph", bonds + subcycle, ["--threads", "1"]),
         ("bnd_sc_t2_graph", bonds + subcycle, ["--threads", "2"]),
         ("bndf_sc_t1_graph", bonds_fluid + subcycle, ["--threads", "1"]),
-        ("bndf_sc_t2_staged", bonds_fluid + subcycle, ["--threads", "2", "--executor", "staged"])):
+        ("bndf_sc_t2_staged", bonds_fluid + subcycle, ["--threads", "2", "--executor", "staged"]),
+        ("bndf_sc_t7_graph", bonds_fluid + subcycle, ["--threads", "7"])):
     d = out_dir("determinism_" + label)
     run(args + ["--out", d] + extra)
     runs[label] = d
@@ -114,17 +122,19 @@ for fused, alone in (("hbp_t1_graph", "hbp_t2_nofuse"), ("hbpi_t1_graph", "hbpi_
     c.check("hbp.strain_rate+sph.forces" in pf and "sph.forces" not in pf,
             f"{fused}: hbp.strain_rate and sph.forces share one node")
     c.check("hbp.strain_rate" in pa and "sph.forces" in pa, f"{alone}: two nodes")
-for base, others in (("t1_graph", ("t2_graph", "t2_staged", "t1_direct")),
+for base, others in (("t1_graph", ("t2_graph", "t2_staged", "t1_direct", "t3_graph", "t4_graph",
+                                  "t7_graph")),
                      ("hbp_t1_graph", ("hbp_t2_graph", "hbp_t2_staged", "hbp_t2_nofuse")),
                      ("hbps_t1_graph", ("hbps_t2_graph",)),
-                     ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t2_staged", "hbpi_t1_nofuse")),
+                     ("hbpi_t1_graph", ("hbpi_t3_graph", "hbpi_t7_graph", "hbpi_t2_staged",
+                                       "hbpi_t1_nofuse")),
                      ("blkhi_t1_graph", ("blkhi_t2_staged", "blkhi_t2_nofuse")),
-                     ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged", "blk_t1_direct")),
+                     ("blk_t1_graph", ("blk_t2_graph", "blk_t2_staged", "blk_t1_direct", "blk_t4_graph")),
                      ("blkh_t1_graph", ("blkh_t2_graph",)),
                      ("bnd_t1_graph", ("bnd_t2_graph", "bnd_t2_staged")),
                      ("bndf_t1_graph", ("bndf_t2_graph", "bndf_t2_staged")),
                      ("bnd_sc_t1_graph", ("bnd_sc_t2_graph",)),
-                     ("bndf_sc_t1_graph", ("bndf_sc_t2_staged",))):
+                     ("bndf_sc_t1_graph", ("bndf_sc_t2_staged", "bndf_sc_t7_graph"))):
     n = len(glob.glob(runs[base] + "/particles_*.h5"))
     c.check(n >= 3, f"{base}: {n} snapshots to compare")
     for other in others:

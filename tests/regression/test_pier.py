@@ -16,15 +16,26 @@ codes = run_concurrently([["run", case("pier", "coarse.toml"), "--out", dirs[a],
 c.check(codes == [0, 0], f"both runs completed (exit codes {codes})")
 dp, face = 0.05, 2.7  # the pier's impacted face is 2.7 m from the upstream wall
 m = {a: run_json(d)["metrics"] for a, d in dirs.items()}
+# The figures the README states (validation table, "coarse pier"): arrival 0.941 s, peak fluid
+# force 317 N (alpha 0.4) and 319 N (alpha 1). Runs repeat to the bit on any thread count, so the
+# bounds are for what moves the last bits (a compiler, the instruction set, a loop summed in
+# another order) and no more: the explicit and implicit viscous treatments of the same flow
+# moved the arrival by 0.002 s and the peak by 1 % (0.939 s, 317 / 320 N); 0.01 s (two samples
+# of the front probe) and 3 %. Break tried: --set sph.alpha_h=0.3 (0.1 in the case) gives an
+# arrival at 1.072 s and a peak of 207 N, which fails both (the bounds before, 0.3-1.5 s and
+# over 50 N, passed it).
+ARRIVAL, PEAK = 0.941, {"0.4": 317.0, "1.0": 319.0}
 for a, x in m.items():
     pier = x["structures"]["pier"]
-    c.check("front_arrival_time" in x and 0.3 < x["front_arrival_time"] < 1.5 and
+    c.check("front_arrival_time" in x and abs(x["front_arrival_time"] - ARRIVAL) <= 0.01 and
             x["probes"]["front_max"] > face,
             f"alpha {a}: the debris reaches the pier at {x.get('front_arrival_time')} s "
-            f"(front probe up to {x['probes']['front_max']:.3f} m, the face at {face} m)")
-    c.check(pier["peak_fluid_force"] > 50 and x["peak_impact_force"] == pier["peak_fluid_force"],
+            f"(README {ARRIVAL} s +- 0.01; front probe up to {x['probes']['front_max']:.3f} m, "
+            f"the face at {face} m)")
+    c.check(abs(pier["peak_fluid_force"] / PEAK[a] - 1) <= 0.03 and
+            x["peak_impact_force"] == pier["peak_fluid_force"],
             f"alpha {a}: peak fluid force on the pier {pier['peak_fluid_force']:.1f} N at "
-            f"{pier.get('peak_fluid_force_time', float('nan')):.3f} s")
+            f"{pier.get('peak_fluid_force_time', float('nan')):.3f} s (README {PEAK[a]} N +- 3 %)")
     # The force probe samples the same force every 5 ms: its largest value is the peak up to
     # the sampling of a peak some 50 ms wide (so within 20 %), never above it.
     fmax = x["probes"]["pier_force_max"]
