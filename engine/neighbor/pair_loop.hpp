@@ -17,7 +17,9 @@
 // double difference of the positions (DEM contacts need it: their overlaps are 1e-5 dp). With
 // kCellOffsets, dx is the float separation from the particles' offsets in their cells, widened
 // to double, bit for bit what gather_batched hands its kernels: a node that must mirror another
-// node's SPH pair terms exactly (the fluid force on a block) uses it.
+// node's SPH pair terms exactly (the fluid force on a block) uses it. gather's positions must be
+// the ones the cell list was binned from (with AVX2 its candidates are pre-tested in float from
+// the list's offsets, then exactly from the positions).
 //
 // gather_batched(cl, k) is the SIMD driver of the SPH pair loops. It tests the candidates of a
 // cell eight at a time (AVX2; a scalar loop without it) and hands the kernel the neighbours
