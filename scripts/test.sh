@@ -12,7 +12,14 @@ cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DSABO_SANITIZE=ON -DSABO_
 cmake --build build-sanitize -j"$(nproc)" --target sabo sabo_unit >> build-sanitize.log 2>&1 ||
   { tail -50 build-sanitize.log; exit 1; }
 echo "sabo: built build-sanitize/sabo (sanitizers)"
-SABO_SANITIZED_DIR="$PWD/build-sanitize" bash scripts/build.sh
+# The portable build (no AVX2: the scalar candidate test and unvectorised kernels) of sabo alone,
+# in build-portable/: ctest's arch_compare runs a case in it and in build/ and compares the bits.
+cmake -S . -B build-portable -DCMAKE_BUILD_TYPE=Release -DSABO_ARCH=portable -DSABO_BUILD_TESTS=OFF \
+  -DSABO_BUILD_BENCH=OFF > build-portable.log 2>&1 || { cat build-portable.log; exit 1; }
+cmake --build build-portable -j"$(nproc)" --target sabo >> build-portable.log 2>&1 ||
+  { tail -50 build-portable.log; exit 1; }
+echo "sabo: built build-portable/sabo (portable)"
+SABO_SANITIZED_DIR="$PWD/build-sanitize" SABO_PORTABLE_DIR="$PWD/build-portable" bash scripts/build.sh
 cd build
 # Left out here, to keep the suite within CI's time: tests labelled long (the valley's alpha
 # runs, the pier's threshold bisection; tens of minutes) and known_failure (an acceptance

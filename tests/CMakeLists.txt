@@ -40,5 +40,13 @@ if(SABO_SANITIZED_DIR)
   set_tests_properties(unit_sanitized PROPERTIES ENVIRONMENT "${SABO_SANITIZER_ENV}" LABELS sanitize)
   set_property(TEST fuzz APPEND PROPERTY ENVIRONMENT "SABO_FUZZ=${SABO_SANITIZED_DIR}/sabo;${SABO_SANITIZER_ENV}")
 endif()
+# With a portable build beside this one (scripts/test.sh builds build-portable/): the same case
+# in both gives the same bits (arch_compare).
+set(SABO_PORTABLE_DIR "" CACHE PATH "A build with SABO_ARCH=portable whose sabo ctest compares with this one")
+if(SABO_PORTABLE_DIR)
+  add_test(NAME arch_compare COMMAND ${SABO_PYTHON} ${REG}/test_arch_compare.py)
+  set_tests_properties(arch_compare PROPERTIES
+    ENVIRONMENT "${SABO_TEST_ENV};SABO_PORTABLE=${SABO_PORTABLE_DIR}/sabo" TIMEOUT 900)
+endif()
 # Runs too long for CI's 20 minutes (README, "Tests and benchmark"): ctest -L long.
 set_tests_properties(valley_alpha pier_sweep PROPERTIES LABELS long TIMEOUT 3600)

@@ -82,46 +82,45 @@ void Config::set(const std::string& assignment) {
     } catch (const toml::parse_error&) {
         parsed = toml::table{{"v", value}}; // bare words are strings: --set fluid.rheology=hbp
     }
-    toml::table* t = &table_;
-    std::size_t start = 0;
-    while (true) {
-        const auto dot = path.find('.', start);
-        const std::string key =
-            path.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
-        if (key.empty())
-            throw Error("--set '" + assignment + "': empty key in path");
-        if (dot == std::string::npos) {
-            t->insert_or_assign(key, *parsed.get("v"));
-            return;
-        }
-        // "name[i]" selects table i of an array of tables ([[name]]).
-        std::string name = key;
-        long index = -1;
-        if (const auto lb = key.find('['); lb != std::string::npos && key.back() == ']') {
-            name = key.substr(0, lb);
-            try {
-                index = std::stol(key.substr(lb + 1, key.size() - lb - 2));
-            } catch (const std::exception&) {
-                throw Error("--set '" + assignment + "': bad index in '" + key + "'");
+    // The key's path by toml++ (toml::path: keys separated by dots, name[i] for table i of an
+    // array of tables, [[name]]); the tables on the way are made where they are missing.
+    const toml::path keys(path);
+    bool ok = !keys.empty() && keys[keys.size() - 1].type() == toml::path_component_type::key;
+    for (std::size_t c = 0; ok && c < keys.size(); ++c)
+        ok = keys[c].type() != toml::path_component_type::key || !keys[c].key().empty();
+    if (!ok)
+        throw Error("--set '" + assignment +
+                    "': expected key.path=value (keys separated by dots, name[i] for the i-th "
+                    "[[name]] table)");
+    toml::node* node = &table_;
+    const std::size_t n = keys.size();
+    for (std::size_t c = 0; c + 1 < n; ++c) {
+        const toml::path_component& pc = keys[c];
+        const std::string where = keys.subpath(0, c + 1).str();
+        const bool indexed = keys[c + 1].type() == toml::path_component_type::array_index;
+        if (pc.type() == toml::path_component_type::key) {
+            toml::table* t = node->as_table(); // checked below when the node was reached
+            toml::node* child = t->get(pc.key());
+            if (!child && indexed)
+                throw Error("--set '" + assignment + "': '" + where +
+                            "' is not an array of tables of the case");
+            if (!child) {
+                t->insert(pc.key(), toml::table{});
+                child = t->get(pc.key());
             }
-        }
-        auto* sub = t->get(name);
-        if (!sub && index < 0) {
-            t->insert(name, toml::table{});
-            sub = t->get(name);
-        }
-        if (sub && index >= 0) {
-            auto* arr = sub->as_array();
-            if (!arr || index >= static_cast<long>(arr->size()) || !arr->get(index)->is_table())
-                throw Error("--set '" + assignment + "': '" + path.substr(0, dot) +
+            node = child;
+        } else {
+            toml::array* arr = node->as_array();
+            if (!arr || pc.index() >= arr->size() || !arr->get(pc.index())->is_table())
+                throw Error("--set '" + assignment + "': '" + where +
                             "' is not a table of the case");
-            sub = arr->get(index);
+            node = arr->get(pc.index());
         }
-        if (!sub || !sub->is_table())
-            throw Error("--set '" + assignment + "': '" + path.substr(0, dot) + "' is not a table");
-        t = sub->as_table();
-        start = dot + 1;
+        // What a key follows must be a table (an index follows an array, checked above).
+        if (!indexed && !node->is_table())
+            throw Error("--set '" + assignment + "': '" + where + "' is not a table");
     }
+    node->as_table()->insert_or_assign(keys[n - 1].key(), *parsed.get("v"));
 }
 
 static void walk_unused(const toml::table& t, const std::string& prefix,

@@ -243,7 +243,7 @@ inline constexpr bool kSimdDefault = false;
 
 /// Appends the neighbours of particle i among slots [b, e) of one adjacent cell to `part`,
 /// handing full parts to flush(part). kSimd: eight candidates at a time (AVX2); otherwise one
-/// at a time. Both give the same entries, bit for bit, in the same order.
+/// at a time. Both give the same entries, bit for bit, in the same order and the same pieces.
 template <bool kSimd, class Flush>
 inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e, Index i,
                     const float o[3], const Vec3f& d, float r2max, const Index* order,
@@ -294,7 +294,10 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
     static_assert(!kSimd, "the SIMD candidate test needs AVX2");
 #endif
     for (std::uint32_t s = b; s < e; ++s) {
-        if (part.n == NeighborBatch::kCap)
+        // A full part is handed over where the SIMD loop hands it over (before a group of
+        // kLanes candidates, once it holds more than kCap - kLanes): the same pieces, so the
+        // same lane sums, in builds with and without AVX2 when a part outgrows one piece.
+        if ((s - b) % NeighborBatch::kLanes == 0 && part.n > NeighborBatch::kCap - NeighborBatch::kLanes)
             flush(part);
         float x, y, z, r2;
         offset_dx(o, off, s, d, x, y, z, r2);

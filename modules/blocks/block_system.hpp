@@ -36,14 +36,18 @@ struct Structure {
 };
 
 /// One rigid block: the body table row, in double precision.
+/// Checkpoints write the table's bytes: what would be padding is named and zero (`unused*`), so
+/// that a run's checkpoints are the same bytes every time (static_assert below).
 struct Body {
     int structure = 0;
+    std::int32_t unused0 = 0;
     std::array<long, 3> cell{0, 0, 0}; ///< position in its structure's split grid
     std::uint32_t slot_begin = 0, slot_end = 0;
     double face = 1;   ///< particles on the block's largest face
     double radius = 0; ///< largest distance of its particles from its centre
     double mass = 0;
     Vec3d moments = Vec3d::Ones(); ///< principal moments of inertia (body frame)
+    double unused1 = 0;            ///< up to the quaternions' alignment
     Quatd q = Quatd::Identity(), q_n = Quatd::Identity(), q_init = Quatd::Identity();
     Vec3d R = Vec3d::Zero(), R_n = Vec3d::Zero(), R0 = Vec3d::Zero();
     Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
@@ -56,6 +60,7 @@ struct Body {
     Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
     // Maxima over the run.
     double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
+    double unused2[2] = {0, 0}; ///< up to a whole multiple of the quaternions' alignment
 
     /// World position of a body-frame offset d (x = R + Q d) and the velocity of that point.
     Vec3d point(const Vec3d& d) const { return R + q * d; }
@@ -69,6 +74,10 @@ struct Body {
         return 2 * std::acos(w) * 180 / std::numbers::pi;
     }
 };
+static_assert(sizeof(Body) == 2 * sizeof(std::int32_t) + sizeof(std::array<long, 3>) +
+                                  2 * sizeof(std::uint32_t) + 4 * sizeof(double) + 3 * sizeof(Quatd) +
+                                  15 * sizeof(Vec3d) + 6 * sizeof(double),
+              "Body has implicit padding: name it (unused*) so checkpoints are reproducible");
 
 /// Forces and torques (about each body's centre R) that another module adds to every body in
 /// each half-step. Register in configure(); the module's node declares writes(resource) and

@@ -76,6 +76,10 @@ struct Candidate {
     std::uint32_t partner_slot = 0;
     Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - x_l + shift
     bool active = true;          ///< engaged(), as last evaluated
+    /// The bytes after `active` as a member, zero: a checkpoint writes the struct's bytes, and
+    /// implicit padding would carry whatever the memory held (the same run's checkpoints then
+    /// differed in them).
+    std::uint8_t unused[7] = {};
 
     /// Touching, or about to (within kApproach dp and closing): the latter only limit dt.
     bool engaged() const { return g.touching() || (g.near() && v.dot(g.n) < 0); }
@@ -84,8 +88,14 @@ struct Candidate {
 /// Tangential spring of one contact pair, kept between steps.
 struct Spring {
     ParticleId partner_id;
+    std::uint32_t unused = 0; ///< the bytes before xi as a member, zero (see Candidate::unused)
     Vec3d xi;
 };
+// No implicit padding in what a checkpoint writes byte for byte.
+static_assert(sizeof(Spring) == sizeof(ParticleId) + sizeof(std::uint32_t) + sizeof(Vec3d));
+static_assert(sizeof(Candidate) == 2 * sizeof(std::uint32_t) + sizeof(ContactGeometry) +
+                                       2 * sizeof(Vec3d) + 2 * sizeof(std::uint32_t) +
+                                       sizeof(bool) + 7);
 
 /// Per particle: up to 4 face patches on each of 3 faces at a corner, plus edge and corner
 /// neighbours with small weights; the sub-cycle keeps every partner within sqrt(3) dp (a
@@ -1114,7 +1124,7 @@ private:
                     if (cd.body < 0)
                         fw += fc;
                     if (keep_springs)
-                        keep[nkeep++] = {cd.partner_id, cf.xi};
+                        keep[nkeep++] = {cd.partner_id, 0, cf.xi};
                     const double v =
                         std::max(std::abs(vn), hertz_overlap_speed(mstar, law.kn, cd.g.delta));
                     take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, own_id[i]);

@@ -86,10 +86,13 @@ struct BondForce {
     Vec3d xi_p = Vec3d::Zero(); ///< plastic tangential offset (world axes)
     double up = 0;              ///< plastic slip
     BreakMode broken = BreakMode::none;
-    bool yielding = false; ///< at the shear cap in this evaluation
-    double sigma = 0;      ///< normal stress, tension positive (elastic), Pa
-    double tau = 0;        ///< shear stress (elastic, capped), Pa
+    bool yielding = false;       ///< at the shear cap in this evaluation
+    std::uint8_t unused[6] = {}; ///< what would be padding, zero: checkpoints write the bytes
+    double sigma = 0;            ///< normal stress, tension positive (elastic), Pa
+    double tau = 0;              ///< shear stress (elastic, capped), Pa
 };
+static_assert(sizeof(BondForce) == 2 * sizeof(Vec3d) + 4 * sizeof(double),
+              "BondForce has implicit padding: checkpoints would not be reproducible");
 
 /// Force of the bond for dx = x_k - x_l, its axis n (unit), rest length d0, relative velocity
 /// v of the two blocks at the bond's midpoint, the per-bond reduced mass mstar and the committed

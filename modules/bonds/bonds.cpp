@@ -59,9 +59,12 @@ struct BondState {
     Vec3d xi_p = Vec3d::Zero(); ///< plastic offset, a's body frame (world for the foundation)
     double up = 0;
     BreakMode broken = BreakMode::none;
+    std::uint8_t unused[7] = {}; ///< what would be padding, zero: checkpoints write the bytes
     double break_time = 0;
     Vec3d break_position = Vec3d::Zero();
 };
+static_assert(sizeof(BondState) == 2 * sizeof(Vec3d) + 3 * sizeof(double),
+              "BondState has implicit padding: checkpoints would not be reproducible");
 
 class BondsModule final : public Module {
 public:

@@ -45,7 +45,11 @@ struct Exclusion {
     ParticleId id = 0;
     std::uint8_t kind = 0;
     Why why = Why::non_finite;
+    std::uint8_t unused[2] = {}; ///< what would be padding, zero: checkpoints write the bytes
 };
+static_assert(sizeof(Exclusion) == 2 * sizeof(double) + sizeof(Vec3d) + sizeof(Vec3f) +
+                                       sizeof(float) + sizeof(ParticleId) + 4,
+              "Exclusion has implicit padding: checkpoints would not be reproducible");
 
 class SymplecticModule final : public Module {
 public:

@@ -5,7 +5,8 @@ uninterrupted run's results bit for bit.
   4,322 steps at once against 2,500 steps (t = 0.17 s, before any break) + --resume to the end.
   Final snapshot, bonds.h5 and every CSV series identical.
 - The coarse pier (HBP debris, blocks with the DEM sub-cycle, bonds, probes), 2 threads: 60
-  steps against 30 + --resume 30.
+  steps against 30 + --resume 30; their checkpoints at step 60 are the same bytes (every
+  dataset but the snapshot list).
 - SIGINT in the middle of the cantilever: exit 130, a readable checkpoint; resuming from it
   finishes with the uninterrupted run's final snapshot.
 - A damaged checkpoint (one byte of a field changed, or the file truncated) is refused with a
@@ -95,6 +96,28 @@ run(["run", PIER, "--out", ph, "--quiet", "--threads", "2", "--steps", "30"])
 run(["run", PIER, "--resume", os.path.join(ph, "checkpoint.h5"), "--quiet", "--threads", "2",
      "--steps", "30"])
 same_results(pf, ph, "pier 30 + resume 30")
+
+
+def h5_equal_all(a, b):
+    """Names of the datasets, at any depth, that differ bit for bit between two HDF5 files."""
+    with h5py.File(a) as fa, h5py.File(b) as fb:
+        na, nb = [], []
+        fa.visititems(lambda n, o: na.append(n) if isinstance(o, h5py.Dataset) else None)
+        fb.visititems(lambda n, o: nb.append(n) if isinstance(o, h5py.Dataset) else None)
+        if set(na) != set(nb):
+            return [f"datasets {sorted(set(na) ^ set(nb))}"]
+        return [n for n in na if fa[n][()].tobytes() != fb[n][()].tobytes()]
+
+
+# The checkpoints both runs write at step 60 hold the same bytes in every dataset but the
+# snapshot list (the cut run wrote a final snapshot at step 30 that the other did not): the
+# state does not depend on where a run was cut, nor on what the memory held. Structs are written
+# as bytes; the blocks' contact tables had padding that carried garbage, and then this failed
+# (candidates, springs and saved_springs differed).
+diff = [n for n in h5_equal_all(os.path.join(pf, "checkpoint.h5"), os.path.join(ph, "checkpoint.h5"))
+        if not n.startswith("state/engine/snapshot")]
+c.check(not diff, f"pier: the checkpoints at step 60 are the same bytes"
+                  f"{' - differ: ' + str(diff) if diff else ''}")
 
 # --- SIGINT in the middle of a run ----------------------------------------------------------
 si = out_dir("restart_sigint")

@@ -34,6 +34,16 @@ TEST_CASE("config: unknown keys, wrong types and --set") {
     CHECK(e.root().table("fluid").tables("box")[1].vec3("min") == Vec3d(2, 2, 2));
     CHECK(error_of([&] { e.set("fluid.box[5].min=[0, 0, 0]"); }).find("fluid.box[5]") !=
           std::string::npos);
+    // The path is toml++'s (toml::path): a number on the way is not a table, an index needs an
+    // array of tables, empty keys and a path that ends in an index are not key paths.
+    CHECK(error_of([&] { e.set("fluid.box[0].min.x=1"); }).find("'fluid.box[0].min' is not a table") !=
+          std::string::npos);
+    CHECK(error_of([&] { e.set("structure[0].E=1e9"); }).find("'structure' is not an array") !=
+          std::string::npos);
+    CHECK(error_of([&] { e.set("fluid..x=1"); }).find("key.path=value") != std::string::npos);
+    CHECK(error_of([&] { e.set("fluid.box[0]=1"); }).find("key.path=value") != std::string::npos);
+    e.set("new.table.key=2"); // tables on the way are made
+    CHECK(e.root().table("new").table("table").number("key", Range::any()) == 2);
     CHECK(error_of([] { Config::load("/nonexistent/case.toml"); }).find("/nonexistent/case.toml") !=
           std::string::npos);
     CHECK(error_of([] { Config::parse("[sph\n", "bad.toml"); }).find("bad.toml:1") !=

@@ -176,6 +176,55 @@ TEST_CASE("gather_batched hands a long neighbour list over in padded pieces") {
     CHECK(wrong == 0);
 }
 
+namespace {
+/// The pieces one particle's neighbours were handed over in, in order: (part, its j's).
+struct PieceLog {
+    std::vector<std::vector<std::pair<int, std::vector<Index>>>>* out;
+    float r2;
+    using Acc = std::vector<std::pair<int, std::vector<Index>>>;
+    bool active(Index) const { return true; }
+    bool fluid_only(Index) const { return false; }
+    float radius2() const { return r2; }
+    void begin(Index, Acc& a) const { a.clear(); }
+    void batch(Index, Acc& a, const NeighborBatch::Part& p, int part) const {
+        a.push_back({part, std::vector<Index>(p.j, p.j + p.n)});
+    }
+    void end(Index i, const Acc& a) const { (*out)[i] = a; }
+};
+} // namespace
+
+TEST_CASE("SIMD and scalar candidate tests hand a long list over in the same pieces") {
+    // 1400 particles in a cube 0.2 wide, half of them boundary, most within reach of each
+    // other: both parts outgrow one piece (kCap), and each piece's lanes decide the kernels'
+    // lane sums, so the two candidate
+    // tests must cut them at the same entries. (Before they did, the scalar test cut at kCap
+    // entries and the SIMD one at the vector after kCap - kLanes: this failed.)
+    Domain d;
+    d.hi = Vec3d(1, 1, 1);
+    const double radius = 0.3;
+    CellGrid g(d, radius);
+    std::mt19937_64 rng(5);
+    std::uniform_real_distribution<double> u(0.35, 0.55);
+    std::vector<Vec3d> x;
+    for (int i = 0; i < 1400; ++i)
+        x.push_back(Vec3d(u(rng), u(rng), u(rng)));
+    std::vector<std::uint8_t> kind(x.size(), 0);
+    for (std::size_t i = 0; i < x.size(); i += 2)
+        kind[i] = static_cast<std::uint8_t>(Kind::boundary);
+    CellList cl;
+    cl.build(g, x, kind);
+    std::vector<std::vector<std::pair<int, std::vector<Index>>>> simd(x.size()), scalar(x.size());
+    gather_batched<PieceLog, pair_loop_detail::kSimdDefault>(cl, PieceLog{&simd, 0.09f});
+    gather_batched<PieceLog, false>(cl, PieceLog{&scalar, 0.09f});
+    long differ = 0, multi = 0;
+    for (Index i = 0; i < x.size(); ++i) {
+        differ += simd[i] != scalar[i];
+        multi += simd[i].size() > 2;
+    }
+    CHECK(differ == 0);
+    CHECK(multi > 0); // some particle's parts did span several pieces
+}
+
 TEST_CASE("SPH terms on batches match a double evaluation of the same sums") {
     const SphParams p = test::water_params();
     const WendlandC2 w(p.h);
