@@ -6,8 +6,8 @@ the column at once. So the comparison allows one time offset:
 - fit delta in [0, 0.05] s by least squares of x_sabo(t - delta) against the data up to 0.6 s
   (a grid of 0.1 ms; the sum of squares is smooth in delta at the probe's 0.01 s sampling),
   report it, and require every point within max(0.15 m, 6 %) of the data after the offset;
-- require the front speed over 0.2-0.6 s (least-squares slope of the front's position) within
-  5 % of the data's, without the offset.
+- require the front's mean speed over 0.2-0.6 s, (x(0.6) - x(0.2)) / 0.4, within 5 % of the
+  data's, without the offset.
 Deliberate breaks tried, each failed: ten times the artificial viscosity (--set
 sph.alpha_h=1.0) slows the front to 4.51 m/s against the data's 4.96 (-9.0 %; the band alone
 still passes at delta = 0); the data moved 0.1 s later fits delta at its bound, 0.05 s, with 7 of
