@@ -112,9 +112,50 @@ concept kSubset = requires(const Kernel& k) {
     { k.subset() } -> std::convertible_to<std::optional<std::span<const Index>>>;
 };
 
-/// for_active_particles over a kernel's subset: the same calls for each particle as the walk
-/// over the cells makes, so the same bits (each i writes only its own state). Consecutive
-/// particles of one cell share its list of adjacent cells.
+/// One particle i (CSR slot a, in cell c) as both walks visit it: the kernel's begin,
+/// body(scratch, i, a, fluid_only, adj, na, acc) when i has a search to do, its end. Idle walls:
+/// with no fluid in any cell around c, a particle that sees only fluid neighbours has none, so
+/// its pass is its begin and end alone, the same bits as the empty candidate search it skips
+/// (the valley's terrain far from the flow). na and fluid_near (-1: not yet known) are c's
+/// adjacent list and whether fluid is near it, found only when a particle needs them and kept
+/// by the caller for the next particle of the same cell.
+template <class Kernel, class Scratch, class Body>
+inline void visit_particle(const CellList& cl, const Kernel& k, Body& body, Scratch& scratch,
+                           Index i, std::uint32_t a, std::size_t c, AdjacentCell (&adj)[27],
+                           int& na, int& fluid_near) {
+    typename Kernel::Acc acc;
+    bool fluid_only;
+    if constexpr (kStartForm<Kernel>) {
+        // start() asks whether i is active and what it sees in one call; idle() is its begin
+        // and end with no neighbours (the fused passes' form).
+        if (!k.start(i, acc, fluid_only))
+            return;
+        if (fluid_only && fluid_near < 0)
+            fluid_near = cl.fluid_near(c) ? 1 : 0;
+        if (fluid_only && fluid_near == 0) {
+            k.idle(i, acc);
+            return;
+        }
+        k.begin(i, acc);
+    } else {
+        if (!k.active(i))
+            return;
+        k.begin(i, acc);
+        fluid_only = k.fluid_only(i);
+        if (fluid_only && fluid_near < 0)
+            fluid_near = cl.fluid_near(c) ? 1 : 0;
+    }
+    if (!fluid_only || fluid_near == 1) {
+        if (na < 0)
+            na = cl.adjacent(c, adj);
+        body(scratch, i, a, fluid_only, adj, na, acc);
+    }
+    k.end(i, acc);
+}
+
+/// for_active_particles over a kernel's subset: visit_particle for each, as the walk over the
+/// cells makes it, so the same bits (each i writes only its own state). Consecutive particles
+/// of one cell share its list of adjacent cells.
 template <class Scratch, class Kernel, class Body>
 void for_subset(const CellList& cl, const Kernel& k, std::span<const Index> subset, Body&& body) {
     tbb::parallel_for(
@@ -127,30 +168,21 @@ void for_subset(const CellList& cl, const Kernel& k, std::span<const Index> subs
             for (std::size_t q = r.begin(); q < r.end(); ++q) {
                 const Index i = subset[q];
                 const std::uint32_t a = cl.slot_of(i);
+                // Inactive ones first, before the search for their cell.
                 if (a == CellList::kNoSlot || !k.active(i))
                     continue;
                 if (const std::size_t c = cl.cell_of_slot(a); c != cell) {
                     cell = c;
                     na = fluid_near = -1;
                 }
-                typename Kernel::Acc acc;
-                k.begin(i, acc);
-                const bool fluid_only = k.fluid_only(i);
-                if (fluid_only && fluid_near < 0)
-                    fluid_near = cl.fluid_near(cell) ? 1 : 0;
-                if (!fluid_only || fluid_near == 1) {
-                    if (na < 0)
-                        na = cl.adjacent(cell, adj);
-                    body(scratch, i, a, fluid_only, adj, na, acc);
-                }
-                k.end(i, acc);
+                visit_particle(cl, k, body, scratch, i, a, cell, adj, na, fluid_near);
             }
         });
 }
 
-/// The skeleton of both drivers: parallel over cells, for each active particle i (CSR slot a)
-/// of a cell: the kernel's begin, body(scratch, i, a, fluid_only, adj, na, acc), its end.
-/// Scratch is per task (the batched driver's NeighborBatch).
+/// The skeleton of both drivers: parallel over cells, visit_particle for each particle of a
+/// cell (or for_subset, for a kernel that names its particles). Scratch is per task (the batched
+/// driver's NeighborBatch).
 template <class Scratch, class Kernel, class Body>
 void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
     if constexpr (kSubset<Kernel>) {
@@ -167,43 +199,9 @@ void for_active_particles(const CellList& cl, const Kernel& k, Body&& body) {
         for (std::size_t c = r.begin(); c < r.end(); ++c) {
             if (cl.cell_begin(c) == cl.cell_end(c))
                 continue;
-            // Idle walls: with no fluid in any adjacent cell, a particle that sees only fluid
-            // neighbours has none, so its pass is its begin and end alone: the same bits as the
-            // empty candidate search it skips (the valley's terrain far from the flow). The
-            // cell's neighbourhood is looked at only when a particle needs it, and its list of
-            // adjacent cells built only for a particle with a search to do.
             int na = -1, fluid_near = -1;
-            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
-                const Index i = order[a];
-                typename Kernel::Acc acc;
-                bool fluid_only;
-                if constexpr (kStartForm<Kernel>) {
-                    // start() asks whether i is active and what it sees in one call; idle()
-                    // is its begin and end with no neighbours (the fused passes' form).
-                    if (!k.start(i, acc, fluid_only))
-                        continue;
-                    if (fluid_only && fluid_near < 0)
-                        fluid_near = cl.fluid_near(c) ? 1 : 0;
-                    if (fluid_only && fluid_near == 0) {
-                        k.idle(i, acc);
-                        continue;
-                    }
-                    k.begin(i, acc);
-                } else {
-                    if (!k.active(i))
-                        continue;
-                    k.begin(i, acc);
-                    fluid_only = k.fluid_only(i);
-                    if (fluid_only && fluid_near < 0)
-                        fluid_near = cl.fluid_near(c) ? 1 : 0;
-                }
-                if (!fluid_only || fluid_near == 1) {
-                    if (na < 0)
-                        na = cl.adjacent(c, adj);
-                    body(scratch, i, a, fluid_only, adj, na, acc);
-                }
-                k.end(i, acc);
-            }
+            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a)
+                visit_particle(cl, k, body, scratch, order[a], a, c, adj, na, fluid_near);
         }
     });
 }
@@ -415,6 +413,16 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
         r2max = std::min(r2max, double(k.radius2()));
     const float r2maxf = static_cast<float>(r2max); // the cut-off of gather_batched
     struct Scratch {};
+    // The double test of a candidate j: (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from
+    // j the same operands give exactly -dx, so pair terms stay antisymmetric to the last bit
+    // across periodic boundaries too.
+    auto exact = [&](Index i, const Vec3d& xi, Index j, const Vec3d& shift,
+                     typename Kernel::Acc& acc) {
+        const Vec3d dx = (xi - pos[j]) - shift;
+        const double r2 = dx.squaredNorm();
+        if (r2 < r2max)
+            k.pair(i, j, dx, r2, acc);
+    };
     auto body = [&](Scratch&, Index i, std::uint32_t a, bool fluid_only, const AdjacentCell* adj,
                     int na, typename Kernel::Acc& acc) {
         const Vec3d xi = pos[i];
@@ -435,13 +443,7 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                     if (r2f < r2maxf)
                         k.pair(i, j, Vec3d(x, y, z), double(r2f), acc);
                 } else {
-                    // (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from j the same
-                    // operands give exactly -dx, so pair terms stay antisymmetric to the last
-                    // bit across periodic boundaries too.
-                    const Vec3d dx = (xi - pos[j]) - shift;
-                    const double r2 = dx.squaredNorm();
-                    if (r2 < r2max)
-                        k.pair(i, j, dx, r2, acc);
+                    exact(i, xi, j, shift, acc);
                 }
             }
         }
@@ -488,13 +490,8 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                     while (mask) {
                         const std::uint32_t b = s + std::uint32_t(std::countr_zero(mask));
                         mask &= mask - 1;
-                        const Index j = order[b];
-                        if (j == i)
-                            continue;
-                        const Vec3d dx = (xi - pos[j]) - shift;
-                        const double r2d = dx.squaredNorm();
-                        if (r2d < r2max)
-                            k.pair(i, j, dx, r2d, acc);
+                        if (const Index j = order[b]; j != i)
+                            exact(i, xi, j, shift, acc);
                     }
                 }
             }

@@ -148,6 +148,19 @@ TEST_CASE("gather_batched: brute-force neighbours, bitwise SIMD = scalar = per-p
     check_domain(d, 0.09);
 }
 
+namespace {
+/// n points uniform in the cube [lo, hi)^3 (seeded): a cluster whose particles see most of the
+/// others, for lists longer than one NeighborBatch piece.
+std::vector<Vec3d> cluster(int n, double lo, double hi, unsigned seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(lo, hi);
+    std::vector<Vec3d> x;
+    for (int i = 0; i < n; ++i)
+        x.push_back(Vec3d(u(rng), u(rng), u(rng)));
+    return x;
+}
+} // namespace
+
 TEST_CASE("gather_batched hands a long neighbour list over in padded pieces") {
     // 1300 particles in a cube a third of the radius wide: each has 1299 neighbours, more
     // than two full batches.
@@ -155,11 +168,7 @@ TEST_CASE("gather_batched hands a long neighbour list over in padded pieces") {
     d.hi = Vec3d(1, 1, 1);
     const double radius = 0.3;
     CellGrid g(d, radius);
-    std::mt19937_64 rng(3);
-    std::uniform_real_distribution<double> u(0.4, 0.5);
-    std::vector<Vec3d> x;
-    for (int i = 0; i < 1300; ++i)
-        x.push_back(Vec3d(u(rng), u(rng), u(rng)));
+    const std::vector<Vec3d> x = cluster(1300, 0.4, 0.5, 3);
     std::vector<std::uint8_t> kind(x.size(), 0);
     CellList cl;
     cl.build(g, x, kind);
@@ -196,18 +205,13 @@ struct PieceLog {
 TEST_CASE("SIMD and scalar candidate tests hand a long list over in the same pieces") {
     // 1400 particles in a cube 0.2 wide, half of them boundary, most within reach of each
     // other: both parts outgrow one piece (kCap), and each piece's lanes decide the kernels'
-    // lane sums, so the two candidate
-    // tests must cut them at the same entries. (Before they did, the scalar test cut at kCap
+    // lane sums, so the two candidate tests must cut them at the same entries. (Before they did, the scalar test cut at kCap
     // entries and the SIMD one at the vector after kCap - kLanes: this failed.)
     Domain d;
     d.hi = Vec3d(1, 1, 1);
     const double radius = 0.3;
     CellGrid g(d, radius);
-    std::mt19937_64 rng(5);
-    std::uniform_real_distribution<double> u(0.35, 0.55);
-    std::vector<Vec3d> x;
-    for (int i = 0; i < 1400; ++i)
-        x.push_back(Vec3d(u(rng), u(rng), u(rng)));
+    const std::vector<Vec3d> x = cluster(1400, 0.35, 0.55, 5);
     std::vector<std::uint8_t> kind(x.size(), 0);
     for (std::size_t i = 0; i < x.size(); i += 2)
         kind[i] = static_cast<std::uint8_t>(Kind::boundary);
