@@ -21,17 +21,31 @@ option(SABO_BUILD_BENCH "Build the benchmark" ON)
 set(SABO_ARCH "x86-64-v3" CACHE STRING "Target instruction set: x86-64-v3, native or portable")
 set_property(CACHE SABO_ARCH PROPERTY STRINGS x86-64-v3 native portable)
 
-# A sanitizer build (CI builds one beside the release build and runs the unit tests and the
-# fuzz test with it): AddressSanitizer + UndefinedBehaviorSanitizer at -O1 with line tables.
-# Without UBSan's vptr check: oneTBB's flow graph recycles its task objects in memory of its own
-# (libtbb is not instrumented), which that check reports as a downcast to an invalid vptr.
-option(SABO_SANITIZE "Build with -fsanitize=address,undefined" OFF)
-if(SABO_SANITIZE)
+# The checked build (CI builds one beside the release build, -DSABO_CHECKED=ON): every access a
+# node body makes to a field, a global or a shared structure is held to the node's declarations,
+# and one that goes around its context during a step throws (engine/core/checked.hpp); with
+# AddressSanitizer + UndefinedBehaviorSanitizer at -O1 with line tables. Without UBSan's vptr
+# check: oneTBB's flow graph recycles its task objects in memory of its own (libtbb is not
+# instrumented), which that check reports as a downcast to an invalid vptr.
+option(SABO_CHECKED "Checked build: declared-access checks, -fsanitize=address,undefined" OFF)
+if(SABO_CHECKED)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
                       -fno-sanitize-recover=undefined -fno-omit-frame-pointer -O1 -g1
                       -Wno-maybe-uninitialized)
   add_link_options(-fsanitize=address,undefined)
-  add_compile_definitions(SABO_SANITIZED) # tests/unit/neighbor_points.hpp thins its reference
+  # SABO_SANITIZED: tests/unit/neighbor_points.hpp thins its brute-force reference.
+  add_compile_definitions(SABO_CHECKED SABO_SANITIZED)
+endif()
+# A ThreadSanitizer build (CI runs the determinism case in one): needs a oneTBB built with
+# ThreadSanitizer too (scripts/tsan_tbb.sh builds Debian's source package so; point TBB_DIR at
+# it), or TSan cannot see the library's synchronisation and reports its task hand-offs.
+option(SABO_TSAN "Build with -fsanitize=thread" OFF)
+if(SABO_TSAN)
+  if(SABO_CHECKED)
+    message(FATAL_ERROR "SABO_TSAN and SABO_CHECKED are separate builds (TSan and ASan exclude each other)")
+  endif()
+  add_compile_options(-fsanitize=thread -O1 -g1 -Wno-maybe-uninitialized -Wno-tsan)
+  add_link_options(-fsanitize=thread)
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wno-unknown-pragmas -Wno-missing-field-initializers)

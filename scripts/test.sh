@@ -3,15 +3,25 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh test
-# The sanitizer build (AddressSanitizer + UndefinedBehaviorSanitizer, -O1) of sabo and the unit
-# tests, in build-sanitize/: ctest runs the unit tests in it and the fuzz test with its sabo.
+# The checked build (declared-access checks, AddressSanitizer + UndefinedBehaviorSanitizer, -O1)
+# of sabo, the unit tests and the access-fault plugin, in build-checked/: ctest runs the unit
+# tests in it, every built-in case a few dozen steps (checked) and the fuzz test with its sabo.
 # Warnings are not errors there: GCC's flow warnings are unreliable on instrumented code (the
 # release build, with -Werror in CI, is the one that holds the code to them).
-cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DSABO_SANITIZE=ON -DSABO_BUILD_BENCH=OFF \
-  > build-sanitize.log 2>&1 || { cat build-sanitize.log; exit 1; }
-cmake --build build-sanitize -j"$(nproc)" --target sabo sabo_unit >> build-sanitize.log 2>&1 ||
-  { tail -50 build-sanitize.log; exit 1; }
-echo "sabo: built build-sanitize/sabo (sanitizers)"
+cmake -S . -B build-checked -DCMAKE_BUILD_TYPE=Debug -DSABO_CHECKED=ON -DSABO_BUILD_BENCH=OFF \
+  > build-checked.log 2>&1 || { cat build-checked.log; exit 1; }
+cmake --build build-checked -j"$(nproc)" --target sabo sabo_unit sabo_access_fault_plugin \
+  >> build-checked.log 2>&1 || { tail -50 build-checked.log; exit 1; }
+echo "sabo: built build-checked/sabo (checked)"
+# The ThreadSanitizer build of sabo, in build-tsan/, against Debian's oneTBB rebuilt with TSan
+# (build-tsan-tbb/): ctest runs the determinism cases in it (tsan).
+bash scripts/tsan_tbb.sh build-tsan-tbb
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSABO_TSAN=ON -DSABO_BUILD_TESTS=OFF \
+  -DSABO_BUILD_BENCH=OFF -DTBB_DIR="$PWD/build-tsan-tbb/lib/cmake/TBB" > build-tsan.log 2>&1 ||
+  { cat build-tsan.log; exit 1; }
+cmake --build build-tsan -j"$(nproc)" --target sabo >> build-tsan.log 2>&1 ||
+  { tail -50 build-tsan.log; exit 1; }
+echo "sabo: built build-tsan/sabo (ThreadSanitizer)"
 # The portable build (no AVX2: the scalar candidate test and unvectorised kernels) of sabo alone,
 # in build-portable/: ctest's arch_compare runs a case in it and in build/ and compares the bits.
 cmake -S . -B build-portable -DCMAKE_BUILD_TYPE=Release -DSABO_ARCH=portable -DSABO_BUILD_TESTS=OFF \
@@ -19,7 +29,8 @@ cmake -S . -B build-portable -DCMAKE_BUILD_TYPE=Release -DSABO_ARCH=portable -DS
 cmake --build build-portable -j"$(nproc)" --target sabo >> build-portable.log 2>&1 ||
   { tail -50 build-portable.log; exit 1; }
 echo "sabo: built build-portable/sabo (portable)"
-SABO_SANITIZED_DIR="$PWD/build-sanitize" SABO_PORTABLE_DIR="$PWD/build-portable" bash scripts/build.sh
+SABO_CHECKED_DIR="$PWD/build-checked" SABO_TSAN_DIR="$PWD/build-tsan" \
+  SABO_PORTABLE_DIR="$PWD/build-portable" bash scripts/build.sh
 cd build
 # Left out here, to keep the suite within CI's time: tests labelled long (the valley's alpha
 # runs, the pier's threshold bisection; tens of minutes) and known_failure (an acceptance

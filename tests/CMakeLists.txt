@@ -14,6 +14,10 @@ target_compile_definitions(sabo_bad_abi_plugin PRIVATE SABO_EXAMPLE_WRONG_ABI=1)
 # A module that injects a NaN (tests/regression/test_unstable.py).
 add_library(sabo_fault_plugin MODULE plugin/fault_plugin.cpp)
 target_link_libraries(sabo_fault_plugin PRIVATE sabo_engine)
+# A module whose node accesses what it did not declare (tests/regression/test_checked.py runs
+# it in the checked build).
+add_library(sabo_access_fault_plugin MODULE plugin/access_fault_plugin.cpp)
+target_link_libraries(sabo_access_fault_plugin PRIVATE sabo_engine)
 
 file(GLOB unit_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 add_executable(sabo_unit ${unit_sources})
@@ -21,7 +25,8 @@ target_link_libraries(sabo_unit PRIVATE sabo_modules sabo_engine doctest::doctes
 target_compile_definitions(sabo_unit PRIVATE
   SABO_TEST_PLUGIN="$<TARGET_FILE:sabo_example_plugin>"
   SABO_TEST_BAD_PLUGIN="$<TARGET_FILE:sabo_bad_abi_plugin>")
-add_dependencies(sabo_unit sabo_example_plugin sabo_bad_abi_plugin sabo_fault_plugin)
+add_dependencies(sabo_unit sabo_example_plugin sabo_bad_abi_plugin sabo_fault_plugin
+  sabo_access_fault_plugin)
 add_test(NAME unit COMMAND sabo_unit)
 
 set(REG ${CMAKE_CURRENT_SOURCE_DIR}/regression)
@@ -31,14 +36,27 @@ foreach(t bad_input key_ranges mesh_import readers overlap plugin_cli trace inte
   add_test(NAME ${t} COMMAND ${SABO_PYTHON} ${REG}/test_${t}.py)
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "${SABO_TEST_ENV}" TIMEOUT 900)
 endforeach()
-# With a sanitizer build beside this one (scripts/test.sh builds build-sanitize/): its unit
-# tests, and the fuzz test throws its cases at its sabo (a sanitizer report fails the test).
-set(SABO_SANITIZED_DIR "" CACHE PATH "A build with SABO_SANITIZE=ON whose tests ctest runs too")
+# With a checked build beside this one (scripts/test.sh builds build-checked/, SABO_CHECKED=ON:
+# declared-access checks, ASan + UBSan): its unit tests; every built-in case a few dozen steps
+# in its sabo, and its access-fault plugin stopped (checked); the fuzz test throws its cases at
+# its sabo (a sanitizer report fails the test).
+set(SABO_CHECKED_DIR "" CACHE PATH "A build with SABO_CHECKED=ON whose tests ctest runs too")
 set(SABO_SANITIZER_ENV "ASAN_OPTIONS=detect_leaks=1:abort_on_error=0;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
-if(SABO_SANITIZED_DIR)
-  add_test(NAME unit_sanitized COMMAND ${SABO_SANITIZED_DIR}/tests/sabo_unit)
-  set_tests_properties(unit_sanitized PROPERTIES ENVIRONMENT "${SABO_SANITIZER_ENV}" LABELS sanitize)
-  set_property(TEST fuzz APPEND PROPERTY ENVIRONMENT "SABO_FUZZ=${SABO_SANITIZED_DIR}/sabo;${SABO_SANITIZER_ENV}")
+if(SABO_CHECKED_DIR)
+  add_test(NAME unit_checked COMMAND ${SABO_CHECKED_DIR}/tests/sabo_unit)
+  set_tests_properties(unit_checked PROPERTIES ENVIRONMENT "${SABO_SANITIZER_ENV}" LABELS checked)
+  add_test(NAME checked COMMAND ${SABO_PYTHON} ${REG}/test_checked.py)
+  set_tests_properties(checked PROPERTIES LABELS checked TIMEOUT 1200 ENVIRONMENT
+    "${SABO_TEST_ENV};${SABO_SANITIZER_ENV};SABO_CHECKED_BIN=${SABO_CHECKED_DIR}/sabo;SABO_ACCESS_FAULT_PLUGIN=${SABO_CHECKED_DIR}/tests/libsabo_access_fault_plugin.so")
+  set_property(TEST fuzz APPEND PROPERTY ENVIRONMENT "SABO_FUZZ=${SABO_CHECKED_DIR}/sabo;${SABO_SANITIZER_ENV}")
+endif()
+# With a ThreadSanitizer build beside this one (scripts/test.sh builds build-tsan/ against a
+# oneTBB built with TSan): the determinism case on the graph executor, 2 and 4 threads (tsan).
+set(SABO_TSAN_DIR "" CACHE PATH "A build with SABO_TSAN=ON whose sabo ctest runs the determinism case in")
+if(SABO_TSAN_DIR)
+  add_test(NAME tsan COMMAND ${SABO_PYTHON} ${REG}/test_tsan.py)
+  set_tests_properties(tsan PROPERTIES LABELS checked TIMEOUT 1200 ENVIRONMENT
+    "${SABO_TEST_ENV};SABO_TSAN_BIN=${SABO_TSAN_DIR}/sabo")
 endif()
 # With a portable build beside this one (scripts/test.sh builds build-portable/): the same case
 # in both gives the same bits (arch_compare).

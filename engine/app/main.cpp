@@ -274,7 +274,7 @@ int main(int argc, char** argv) {
                 const auto& g = sim.grid().dims();
                 std::printf("\ncells: %d x %d x %d of %.4g m\n", g[0], g[1], g[2],
                             sim.grid().cell_size()[0]);
-                const double dt = sim.global("dt_initial");
+                const double dt = *sim.global("dt_initial");
                 std::printf("initial dt: %.4g s, about %.0f steps to t = %g s\n", dt,
                             sim.end_time() / dt, sim.end_time());
                 if (calibrate > 0)
@@ -291,7 +291,9 @@ int main(int argc, char** argv) {
         if (interrupted)
             return 128 + stop_signal(); // the shell's convention: 130 for SIGINT, 143 SIGTERM
     } catch (const std::exception& e) {
-        std::fprintf(stderr, "sabo: error: %s\n", e.what());
+        // The last line, as scripts read it: "sabo: error: <what>" (no time stamp).
+        spdlog::set_pattern("sabo: %^%l%$: %v");
+        log::error("{}", e.what());
         return 1;
     }
     return 0;

@@ -2,6 +2,7 @@
 #include "app/process.hpp"
 
 #include "core/error.hpp"
+#include "core/log.hpp"
 
 #include <fcntl.h>
 #include <sys/wait.h>
@@ -62,11 +63,10 @@ bool make_run_plots(const std::filesystem::path& dir) {
     std::ofstream(script) << kRunPlotScript;
     const auto log = dir / "plot.log";
     if (run_child({python3(), script.string(), dir.string()}, log) == 0) {
-        std::fprintf(stderr, "sabo: plots in %s\n", (dir / "plots").c_str());
+        log::info("plots in {}", (dir / "plots").string());
         return true;
     }
-    std::fprintf(stderr, "sabo: warning: no plots (python3 with matplotlib failed; see %s)\n",
-                 log.c_str());
+    log::warn("no plots (python3 with matplotlib failed; see {})", log.string());
     return false;
 }
 

@@ -5,6 +5,7 @@
 #include "app/process.hpp"
 
 #include "core/error.hpp"
+#include "core/log.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -168,7 +169,7 @@ int sweep(const SweepOptions& o) {
         }
         std::filesystem::create_directories(r.dir);
         const auto log = std::filesystem::path(r.dir) / "sweep_run.log";
-        std::fprintf(stderr, "[sweep] run %d: %s = %s ...", r.run, o.param.c_str(), fmt(v).c_str());
+        log::info("sweep: run {}: {} = {} ...", r.run, o.param, fmt(v));
         const int rc = run_child(args, log);
         if (rc != 0)
             throw Error("sweep: run " + std::to_string(r.run) + " (" + o.param + " = " + fmt(v) +
@@ -178,8 +179,8 @@ int sweep(const SweepOptions& o) {
         text << in.rdbuf();
         r.metric = json_metric(text.str(), crit.metric);
         r.meets = crit.holds(r.metric);
-        std::fprintf(stderr, " %s = %s: %s\n", crit.metric.c_str(), fmt(r.metric).c_str(),
-                     r.meets ? "criterion holds" : "criterion does not hold");
+        log::info("sweep: run {}: {} = {}: {} = {}: {}", r.run, o.param, fmt(v), crit.metric,
+                  fmt(r.metric), r.meets ? "criterion holds" : "criterion does not hold");
         table << r.run << "," << fmt(v) << "," << fmt(r.metric) << "," << (r.meets ? 1 : 0) << ","
               << r.dir << "\n";
         table.flush();
@@ -226,9 +227,8 @@ int sweep(const SweepOptions& o) {
     if (rc == 0)
         std::printf("plot: %s\n", png.c_str());
     else
-        std::fprintf(stderr,
-                     "sabo: warning: no sweep.png (python3 with matplotlib failed; see %s)\n",
-                     (out / "plot_sweep.log").c_str());
+        log::warn("no sweep.png (python3 with matplotlib failed; see {})",
+                  (out / "plot_sweep.log").string());
     return 0;
 }
 

@@ -1,6 +1,7 @@
 // Named SoA fields: one contiguous, 64-byte aligned array per field, typed at declaration.
 // Modules declare fields once and keep the FieldId; hot loops take spans, never names.
 #pragma once
+#include "core/checked.hpp"
 #include "core/error.hpp"
 #include "core/types.hpp"
 
@@ -105,16 +106,23 @@ public:
         stored_ = false;
     }
     std::size_t element_size() const { return field_type_size(spec_.type); }
-    std::byte* raw() { return data_.get(); }
-    const std::byte* raw() const { return data_.get(); }
-
+    /// The values, outside a step (the checked build throws while one runs: node bodies reach
+    /// fields through their NodeContext, which checks the declarations).
+    std::byte* raw() {
+        guard();
+        return data_.get();
+    }
+    const std::byte* raw() const {
+        guard();
+        return data_.get();
+    }
     template <class T> std::span<T> as() {
-        check<T>();
-        return {reinterpret_cast<T*>(data_.get()), size_};
+        guard();
+        return view<T>();
     }
     template <class T> std::span<const T> as() const {
-        check<T>();
-        return {reinterpret_cast<const T*>(data_.get()), size_};
+        guard();
+        return view<T>();
     }
 
     /// Resizes keeping the first min(old, new) values; new values are zero bytes.
@@ -158,6 +166,25 @@ public:
         std::swap(capacity_, other.capacity_);
     }
 private:
+    // The engine's access during a step: the node's context (after its check) and the step
+    // program's zeroing and summing of accumulation buffers.
+    friend class NodeContext;
+    friend class PhaseProgram;
+    template <class T> std::span<T> view() {
+        check<T>();
+        return {reinterpret_cast<T*>(data_.get()), size_};
+    }
+    template <class T> std::span<const T> view() const {
+        check<T>();
+        return {reinterpret_cast<const T*>(data_.get()), size_};
+    }
+    std::byte* bytes() {
+        return data_.get();
+    }
+    void guard() const {
+        if constexpr (checked::kEnabled)
+            checked::outside_step("field '" + name_ + "'");
+    }
     /// Arrays of 1 MiB and more are mappings of their own (Linux): freed, their pages go back
     /// to the system at once (glibc's heap would keep a field's outgrown arrays resident through
     /// set-up, 5.8 MB of the benchmark dam break's peak), and they grow by mremap, which moves

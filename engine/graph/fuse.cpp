@@ -22,30 +22,45 @@ bool accesses_conflict(const std::vector<Access>& a, const std::vector<Access>& 
 
 namespace {
 
-NodeBody alone(PairFactory f, const CellList& cl) {
-    return [f = std::move(f), &cl](NodeContext& c) {
+NodeBody alone(PairFactory f, Shared<const CellList> cells) {
+    return [f = std::move(f), cells = std::move(cells)](NodeContext& c) {
         const std::unique_ptr<PairPass> p = f(c);
-        p->run_alone(cl);
+        p->run_alone(c.read(cells));
         p->finish();
     };
 }
 
-NodeBody fused(std::vector<PairFactory> fs, const CellList& cl) {
-    return [fs = std::move(fs), &cl](NodeContext& c) {
+/// A fused member: its pass's factory, name and declarations.
+struct Member {
+    PairFactory pair;
+    std::string name;
+    std::vector<Access> access;
+};
+
+NodeBody fused(std::vector<Member> ms, Shared<const CellList> cells) {
+    return [ms = std::move(ms), cells = std::move(cells)](NodeContext& c) {
         std::unique_ptr<PairPass> owned[PairPass::kMaxFused];
         PairPass* raw[PairPass::kMaxFused];
-        for (std::size_t m = 0; m < fs.size(); ++m) {
-            owned[m] = fs[m](c);
+        // The checked build's members see only their own declarations; their contexts live
+        // as long as their passes.
+        std::vector<NodeContext> own;
+        if constexpr (checked::kEnabled)
+            own.reserve(ms.size());
+        for (std::size_t m = 0; m < ms.size(); ++m) {
+            NodeContext* ctx = &c;
+            if constexpr (checked::kEnabled)
+                ctx = &own.emplace_back(c.narrowed(ms[m].name, ms[m].access));
+            owned[m] = ms[m].pair(*ctx);
             raw[m] = owned[m].get();
         }
-        gather_fused(cl, std::span<PairPass* const>(raw, fs.size()));
+        gather_fused(c.read(cells), std::span<PairPass* const>(raw, ms.size()));
     };
 }
 
 } // namespace
 
-std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs, const CellList& cl,
-                                            bool fuse) {
+std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs,
+                                            const Shared<const CellList>& cells, bool fuse) {
     std::vector<std::string> names;
     if (fuse) {
         // The sequential order derive_dag uses: by stage, then registration.
@@ -90,15 +105,15 @@ std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs, const 
             if (g.size() < 2)
                 continue;
             NodeSpec& head = specs[seq[g[0]]];
-            std::vector<PairFactory> fs{head.pair};
+            std::vector<Member> ms{{head.pair, head.name, head.access}};
             for (std::size_t m = 1; m < g.size(); ++m) {
                 NodeSpec& mem = specs[seq[g[m]]];
                 head.name += "+" + mem.name;
                 head.access.insert(head.access.end(), mem.access.begin(), mem.access.end());
-                fs.push_back(mem.pair);
+                ms.push_back({mem.pair, mem.name, mem.access});
                 drop[seq[g[m]]] = 1;
             }
-            head.body = fused(std::move(fs), cl);
+            head.body = fused(std::move(ms), cells);
             head.pair = nullptr;
             names.push_back(head.name);
         }
@@ -113,7 +128,7 @@ std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs, const 
     }
     for (auto& s : specs)
         if (s.pair && !s.body)
-            s.body = alone(s.pair, cl);
+            s.body = alone(s.pair, cells);
     return names;
 }
 

@@ -14,11 +14,12 @@ namespace sabo {
 
 class CellList;
 
-/// Gives every pair node without a body one that runs its pass alone over cl; with fuse, first
-/// merges the nodes that may share a search (at most PairPass::kMaxFused each). Returns the
-/// fused nodes' names.
-std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs, const CellList& cl,
-                                            bool fuse);
+/// Gives every pair node without a body one that runs its pass alone over the cell list (which
+/// the node reads as it declared, "struct:cell_list"); with fuse, first merges the nodes that may
+/// share a search (at most PairPass::kMaxFused each). Each member's pass is made on a context
+/// with the member's own declarations (NodeContext::narrowed). Returns the fused nodes' names.
+std::vector<std::string> prepare_pair_nodes(std::vector<NodeSpec>& specs,
+                                            const Shared<const CellList>& cells, bool fuse);
 
 /// Whether two nodes' accesses conflict (see above): fusing or reordering them would change
 /// what one of them sees.

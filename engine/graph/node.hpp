@@ -2,10 +2,12 @@
 // The engine derives the step DAG from these declarations; nobody wires edges by hand.
 #pragma once
 #include "data/particle_store.hpp"
+#include "graph/shared.hpp"
 
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace sabo {
@@ -96,50 +98,98 @@ inline std::string struct_res(const std::string& n) {
     return "struct:" + n;
 }
 
-/// What a node body sees: the phase and step, the store, and typed access to the fields it
-/// declared. Accumulated fields resolve to the node's own (zeroed) buffer.
+/// What a node body sees: the phase and step, and typed access to the fields, globals and shared
+/// structures it declared. Accumulated fields resolve to the node's own (zeroed) buffer. The
+/// checked build (SABO_CHECKED) throws, naming the node and the resource, on an access the node
+/// did not declare; a read is allowed of anything read or written. There is no way to the whole
+/// store from here: what a body touches is what it declared.
 class NodeContext {
 public:
     const StepInfo& step() const { return *step_; }
     Phase phase() const { return step_->phase; }
-    ParticleStore& store() { return *store_; }
+    /// Particle count (the length of every field's span).
     std::size_t size() const { return store_->size(); }
+    /// ParticleStore::generation(): changes when particle indices change (the re-sort).
+    std::uint64_t generation() const { return store_->generation(); }
+    const std::string& name() const { return name_; }
 
     template <class T> std::span<const T> read(FieldId f) const {
         check(f, AccessMode::read);
-        return store_->get<T>(f);
+        return std::as_const(store_->field(f)).template view<T>();
     }
     template <class T> std::span<T> write(FieldId f) {
         check(f, AccessMode::write);
-        return store_->get<T>(f);
+        return store_->field(f).template view<T>();
     }
     template <class T> std::span<T> accum(FieldId f) {
         for (auto& entry : accum_)
             if (entry.first == f)
-                return entry.second->template as<T>();
-        throw Error("node '" + *name_ + "' accumulates into field '" + store_->field(f).name() +
+                return entry.second->template view<T>();
+        throw Error("node '" + name_ + "' accumulates into field '" + store_->field(f).name() +
                     "' without declaring it");
+    }
+    template <class T> const T& read(const Shared<T>& h) const {
+        check(h.resource_, AccessMode::read);
+        return *h.object_;
+    }
+    template <class T> T& write(const Shared<T>& h) {
+        check(h.resource_, AccessMode::write);
+        return *h.object_;
+    }
+
+    /// The context of one member of a fused pair node (graph/fuse.hpp): the node's buffers,
+    /// with only the member's own declarations, so that the checked build holds each member to
+    /// its own (other builds, which check nothing, need not make one).
+    NodeContext narrowed(const std::string& name, const std::vector<Access>& access) const {
+        NodeContext n = *this;
+        n.name_ = name;
+        n.declared_.clear();
+        n.resources_.clear();
+        for (const auto& a : access)
+            n.declare(a);
+        return n;
     }
 
 private:
     friend class PhaseProgram;
+    void declare(const Access& a) {
+        if (a.resource.rfind("field:", 0) != 0)
+            resources_.push_back(a);
+        else if (a.mode != AccessMode::accumulate) // those resolve to buffers (accum_)
+            declared_.push_back({store_->id(a.resource.substr(6)), a.mode});
+    }
     void check(FieldId f, AccessMode m) const {
-#ifndef NDEBUG
-        // Debug builds check the declarations; a read is allowed of anything read or written.
-        for (auto [id, mode] : declared_)
-            if (id == f && (mode == m || (m == AccessMode::read && mode == AccessMode::write)))
-                return;
-        throw Error("node '" + *name_ + "' " + access_name(m) + " field '" +
-                    store_->field(f).name() + "' without declaring it");
-#else
-        (void)f;
-        (void)m;
-#endif
+        if constexpr (checked::kEnabled) {
+            for (auto [id, mode] : declared_)
+                if (id == f && allows(mode, m))
+                    return;
+            throw Error("node '" + name_ + "' " + access_name(m) + " field '" +
+                        store_->field(f).name() + "' without declaring it");
+        } else {
+            (void)f;
+            (void)m;
+        }
+    }
+    void check(const std::string& resource, AccessMode m) const {
+        if constexpr (checked::kEnabled) {
+            for (const auto& a : resources_)
+                if (a.resource == resource && allows(a.mode, m))
+                    return;
+            throw Error("node '" + name_ + "' " + access_name(m) + " '" + resource +
+                        "' without declaring it");
+        } else {
+            (void)resource;
+            (void)m;
+        }
+    }
+    static bool allows(AccessMode declared, AccessMode m) {
+        return declared == m || (m == AccessMode::read && declared == AccessMode::write);
     }
     const StepInfo* step_ = nullptr;
     ParticleStore* store_ = nullptr;
-    const std::string* name_ = nullptr;
+    std::string name_;
     std::vector<std::pair<FieldId, AccessMode>> declared_;
+    std::vector<Access> resources_; ///< "struct:" and "global:" declarations
     std::vector<std::pair<FieldId, Field*>> accum_;
 };
 

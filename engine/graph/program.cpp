@@ -24,19 +24,21 @@ bool is_field(const std::string& r) {
     return r.rfind("field:", 0) == 0;
 }
 
-template <class T> void sum_into(Field& target, const std::vector<Field*>& terms) {
-    auto out = target.as<T>();
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, out.size(), 4096),
+/// out[i] = terms[0][i] + terms[1][i] + ..., in the terms' order (the registration order).
+template <class T>
+void sum_into(std::byte* out_bytes, const std::vector<std::byte*>& term_bytes, std::size_t n) {
+    T* out = reinterpret_cast<T*>(out_bytes);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096),
                       [&](const tbb::blocked_range<std::size_t>& r) {
                           for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                              T s = terms[0]->as<T>()[i];
-                              for (std::size_t k = 1; k < terms.size(); ++k)
-                                  s += terms[k]->as<T>()[i];
+                              T s = reinterpret_cast<const T*>(term_bytes[0])[i];
+                              for (std::size_t k = 1; k < term_bytes.size(); ++k)
+                                  s += reinterpret_cast<const T*>(term_bytes[k])[i];
                               out[i] = s;
                           }
                       });
 }
-using SumFn = void (*)(Field&, const std::vector<Field*>&);
+using SumFn = void (*)(std::byte*, const std::vector<std::byte*>&, std::size_t);
 /// The summation for a field type, or nullptr if the type cannot be summed.
 SumFn sum_for(FieldType t) {
     switch (t) {
@@ -64,17 +66,14 @@ PhaseProgram::PhaseProgram(Dag dag, const std::vector<NodeSpec>& specs, Particle
         const DagNode& dn = dag_.nodes[k];
         Bound& b = bound_[k];
         b.ctx.store_ = &store_;
-        b.ctx.name_ = &dn.name;
+        b.ctx.name_ = dn.name;
         if (observer_)
             b.slot = observer_->slot(dn.name);
         if (dn.spec < 0)
             continue;
         b.spec = &specs[dn.spec];
-        for (const auto& a : b.spec->access) {
-            if (!is_field(a.resource) || a.mode == AccessMode::accumulate)
-                continue;
-            b.ctx.declared_.push_back({field_of(store_, a.resource), a.mode});
-        }
+        for (const auto& a : b.spec->access)
+            b.ctx.declare(a);
         for (const auto& [res, direct] : dn.accum) {
             if (!is_field(res))
                 continue;
@@ -124,16 +123,23 @@ void PhaseProgram::finish() {
     } catch (const ParticleError& ex) {
         throw ParticleError("node '" + node + "': " + ex.what(), ex.id());
     } catch (const std::exception& ex) {
-        throw Error("node '" + node + "': " + ex.what());
+        // A context's own refusal already names the node (or the fused node's member).
+        const std::string what = ex.what();
+        if (what.rfind("node '" + node + "' ", 0) == 0)
+            throw Error(what);
+        throw Error("node '" + node + "': " + what);
     } catch (...) {
         throw Error("node '" + node + "': unknown exception");
     }
 }
 
 void PhaseProgram::run_sum(Bound& b) {
-    for (Field* t : b.terms)
+    std::vector<std::byte*> terms;
+    for (Field* t : b.terms) {
         t->resize(store_.size());
-    b.sum(*b.target, b.terms);
+        terms.push_back(t->bytes());
+    }
+    b.sum(b.target->bytes(), terms, store_.size());
 }
 
 void PhaseProgram::execute(int k, const StepInfo& step) {
@@ -145,7 +151,7 @@ void PhaseProgram::execute(int k, const StepInfo& step) {
     }
     for (Field* z : b.zero) {
         z->resize(store_.size());
-        std::byte* p = z->raw();
+        std::byte* p = z->bytes();
         const std::size_t bytes = z->size() * z->element_size();
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, bytes, 1 << 16),
                           [&](const tbb::blocked_range<std::size_t>& r) {

@@ -45,7 +45,7 @@ private:
         // sum node
         Field* target = nullptr;
         std::vector<Field*> terms;
-        void (*sum)(Field&, const std::vector<Field*>&) = nullptr; // chosen by type at build
+        void (*sum)(std::byte*, const std::vector<std::byte*>&, std::size_t) = nullptr; // by type
         int slot = -1;
     };
     void run_sum(Bound& b);

@@ -353,41 +353,57 @@ void SnapshotWriter::restore_index(const std::string& text) {
     write_xdmf();
 }
 
-void SnapshotWriter::write_xdmf() {
+std::string xdmf_points(const std::vector<XdmfPoints>& sets, const std::string& collection) {
     std::ostringstream o;
-    o << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
-         "  <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
-    for (const auto& w : written_) {
-        char t[40];
-        std::snprintf(t, sizeof t, "%.17g", w.time); // the .h5 attribute exactly
-        o << "   <Grid Name=\"" << w.file << "\" GridType=\"Uniform\">\n"
-          << "    <Time Value=\"" << t << "\"/>\n"
-          << "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << w.rows
+    o << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n";
+    const std::string in = collection.empty() ? "  " : "   "; // a grid's indentation
+    if (!collection.empty())
+        o << "  <Grid Name=\"" << collection
+          << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+    for (const auto& w : sets) {
+        o << in << "<Grid Name=\"" << w.name << "\" GridType=\"Uniform\">\n";
+        if (w.time) {
+            char t[40];
+            std::snprintf(t, sizeof t, "%.17g", *w.time); // the .h5 attribute exactly
+            o << in << " <Time Value=\"" << t << "\"/>\n";
+        }
+        o << in << " <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << w.rows
           << "\" NodesPerElement=\"1\">\n"
-          << "     <DataItem Dimensions=\"" << w.rows
+          << in << "  <DataItem Dimensions=\"" << w.rows
           << "\" NumberType=\"Int\" Precision=\"4\" Format=\"HDF\">" << w.file
-          << ":/connectivity</DataItem>\n    </Topology>\n"
-          << "    <Geometry GeometryType=\"XYZ\">\n     <DataItem Dimensions=\"" << w.rows
+          << ":/connectivity</DataItem>\n"
+          << in << " </Topology>\n"
+          << in << " <Geometry GeometryType=\"XYZ\">\n"
+          << in << "  <DataItem Dimensions=\"" << w.rows
           << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << w.file
-          << ":/position</DataItem>\n    </Geometry>\n";
-        for (const auto& [name, type, comps] : w.arrays) {
+          << ":/position</DataItem>\n"
+          << in << " </Geometry>\n";
+        for (const auto& [name, type, comps] : w.attributes) {
             if (name == "position" || name == "connectivity")
                 continue;
             const auto& st = h5::scalar_type(type);
-            const char* nt = st.xdmf;
-            const int prec = st.precision;
-            o << "    <Attribute Name=\"" << name << "\" AttributeType=\""
-              << (comps == 3 ? "Vector" : "Scalar")
-              << "\" Center=\"Node\">\n     <DataItem Dimensions=\"" << w.rows;
+            o << in << " <Attribute Name=\"" << name << "\" AttributeType=\""
+              << (comps == 3 ? "Vector" : "Scalar") << "\" Center=\"Node\">\n"
+              << in << "  <DataItem Dimensions=\"" << w.rows;
             if (comps > 1)
                 o << " " << comps;
-            o << "\" NumberType=\"" << nt << "\" Precision=\"" << prec << "\" Format=\"HDF\">"
-              << w.file << ":/" << name << "</DataItem>\n    </Attribute>\n";
+            o << "\" NumberType=\"" << st.xdmf << "\" Precision=\"" << st.precision
+              << "\" Format=\"HDF\">" << w.file << ":/" << name << "</DataItem>\n"
+              << in << " </Attribute>\n";
         }
-        o << "   </Grid>\n";
+        o << in << "</Grid>\n";
     }
-    o << "  </Grid>\n </Domain>\n</Xdmf>\n";
-    write_file_atomic(dir_ / "particles.xdmf", o.str());
+    if (!collection.empty())
+        o << "  </Grid>\n";
+    o << " </Domain>\n</Xdmf>\n";
+    return o.str();
+}
+
+void SnapshotWriter::write_xdmf() {
+    std::vector<XdmfPoints> sets;
+    for (const auto& w : written_)
+        sets.push_back({w.file, w.file, w.rows, w.time, w.arrays});
+    write_file_atomic(dir_ / "particles.xdmf", xdmf_points(sets, "particles"));
 }
 
 } // namespace sabo

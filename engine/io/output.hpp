@@ -14,6 +14,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 namespace sabo {
@@ -74,6 +75,39 @@ struct Snapshot {
 /// bonds.h5) from the main thread while the snapshot writer works.
 void write_h5_arrays(const std::filesystem::path& path, double time,
                      const std::vector<SnapshotArray>& arrays);
+
+/// An array of rows x comps values of scalar type T (float, double, int32, uint8, uint32,
+/// uint64): value(r, k) gives component k of row r. For the files of arrays modules write
+/// themselves (bonds.h5, excluded.h5).
+template <class T, class F>
+SnapshotArray make_array(std::string name, std::size_t rows, std::size_t comps, F value) {
+    SnapshotArray a{std::move(name),
+                    FieldTypeOf<T>::value,
+                    rows,
+                    comps,
+                    std::vector<std::byte>(rows * comps * sizeof(T)),
+                    {}};
+    auto* p = reinterpret_cast<T*>(a.data.data());
+    for (std::size_t r = 0; r < rows; ++r)
+        for (std::size_t k = 0; k < comps; ++k)
+            p[r * comps + k] = static_cast<T>(value(r, k));
+    return a;
+}
+
+/// One set of points in an XDMF file: `rows` points whose position (rows x 3, f64) and
+/// attributes are datasets of an HDF5 file `file` (named relative to the .xdmf), with a
+/// `connectivity` dataset 0 .. rows - 1 (the Polyvertex topology); optionally at a time.
+struct XdmfPoints {
+    std::string name;
+    std::string file;
+    std::size_t rows = 0;
+    std::optional<double> time;
+    /// name, scalar type, components (3: a vector); "position" and "connectivity" are skipped.
+    std::vector<std::tuple<std::string, FieldType, std::size_t>> attributes;
+};
+/// The XDMF 3 text of point sets (ParaView's reader: "XDMF Reader"): one uniform grid, or, with
+/// a collection name, a temporal collection of them.
+std::string xdmf_points(const std::vector<XdmfPoints>& sets, const std::string& collection = {});
 
 /// Writes particles_NNNNN.h5 files and keeps particles.xdmf (a temporal collection) current.
 /// submit() hands a snapshot (one that owns its values) to the writer thread and returns; at

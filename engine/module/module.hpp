@@ -6,6 +6,7 @@
 #include "io/checkpoint.hpp"
 #include "io/config.hpp"
 
+#include <deque>
 #include <limits>
 #include <memory>
 #include <set>
@@ -26,10 +27,15 @@ public:
             external_.insert(field_res(name));
         return f;
     }
-    /// Adds a node; its name must be "<module>.<verb>".
+    /// Adds the node "<module>.<verb>". The reference stays valid through later calls (a
+    /// module may add declarations to a node after declaring others); a name declared twice is
+    /// an error.
     NodeSpec& node(const std::string& verb, int stage, PhaseMask phases = kBothPhases) {
         NodeSpec s;
         s.name = module_ + "." + verb;
+        for (const auto& n : nodes_)
+            if (n.name == s.name)
+                throw Error("module '" + module_ + "' declares the node '" + s.name + "' twice");
         s.module = module_;
         s.stage = stage;
         s.phases = phases;
@@ -40,14 +46,14 @@ public:
     void provides(const std::string& resource) { external_.insert(resource); }
 
     void set_module(std::string m) { module_ = std::move(m); }
-    std::vector<NodeSpec>& nodes() { return nodes_; }
+    const std::deque<NodeSpec>& nodes() const { return nodes_; }
     const std::set<std::string>& external() const { return external_; }
     ParticleStore& store() { return store_; }
 
 private:
     ParticleStore& store_;
     std::string module_;
-    std::vector<NodeSpec> nodes_;
+    std::deque<NodeSpec> nodes_; // a deque: node() hands out references that must outlive the next
     std::set<std::string> external_;
 };
 
@@ -102,7 +108,9 @@ public:
 /// shared objects modules publish (BlockSystem, WallGeometry). 4: WrenchSource sub-cycle hooks.
 /// 5: FieldSpec::on_demand, Field::stored(), 32-bit particle ids (ParticleId), save_state and
 /// load_state. 6: check_geometry, Section::number/integer take a Range, WallGeometry::walls,
-/// Structure::mesh and line, ParticleStore::check_room.
-constexpr int kPluginAbi = 6;
+/// Structure::mesh and line, ParticleStore::check_room. 7: NodeContext without store() and with
+/// read / write of Shared handles, Simulation::global / add_dt_limit / cell_list as handles,
+/// Declarations' nodes in a deque, SABO_CHECKED's checks.
+constexpr int kPluginAbi = 7;
 
 } // namespace sabo

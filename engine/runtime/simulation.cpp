@@ -64,10 +64,17 @@ double Simulation::param(const std::string& name) const {
     return it->second;
 }
 
-DtLimit& Simulation::add_dt_limit(const std::string& term) {
+Shared<DtLimit> Simulation::add_dt_limit(const std::string& term) {
     if (!dt_limits_.emplace(term, DtLimit{}).second)
         throw Error("time-step limit '" + term + "' is registered twice");
-    return dt_limits_.at(term);
+    return {global_res("dt_limit." + term), dt_limits_.at(term)};
+}
+
+std::vector<std::pair<std::string, Shared<const DtLimit>>> Simulation::dt_limits() const {
+    std::vector<std::pair<std::string, Shared<const DtLimit>>> all;
+    for (const auto& [term, lim] : dt_limits_)
+        all.push_back({term, {global_res("dt_limit." + term), lim}});
+    return all;
 }
 
 void Simulation::read_engine_keys(Section root) {
@@ -175,9 +182,9 @@ void Simulation::setup() {
         .reads(field_res("position"))
         .reads(field_res("kind"))
         .writes(struct_res("cell_list"))
-        .body = [this](NodeContext& c) {
-        cells_.build(grid_, c.read<Vec3d>(store_.position_field()),
-                     c.read<std::uint8_t>(store_.kind_field()));
+        .body = [this, cells = Shared<CellList>(struct_res("cell_list"), cells_)](NodeContext& c) {
+        c.write(cells).build(grid_, c.read<Vec3d>(store_.position_field()),
+                             c.read<std::uint8_t>(store_.kind_field()));
     };
     for (auto& m : modules_) {
         decl_.set_module(m->name());
@@ -223,8 +230,8 @@ void Simulation::setup() {
     dt_ = dt_initial_;
     store_.release_spare();
     release_free_heap();
-    global("dt_initial") = dt_initial_;
-    global("dt_next") = dt_initial_;
+    globals_["dt_initial"] = dt_initial_;
+    globals_["dt_next"] = dt_initial_;
     build_graphs();
 }
 
@@ -241,13 +248,14 @@ std::size_t Simulation::remove_particles(const std::function<bool(Index)>& drop)
 }
 
 void Simulation::build_graphs() {
-    specs_ = decl_.nodes();
-    for (const auto& name : prepare_pair_nodes(specs_, cells_, fuse_pairs_))
+    specs_.assign(decl_.nodes().begin(), decl_.nodes().end());
+    for (const auto& name : prepare_pair_nodes(specs_, cell_list(), fuse_pairs_))
         log::info("engine: {} share one neighbour search (case.fuse_pairs)", name);
     std::set<std::string> external = decl_.external();
     external.insert(global_res("dt"));
     external.insert(global_res("time"));
     external.insert(global_res("dt_initial"));
+    external.insert(field_res("id")); // engine-owned, set when a particle is made
     check_reads(specs_, external);
     for (Phase p : {Phase::predictor, Phase::corrector})
         programs_.push_back(
@@ -379,11 +387,12 @@ void Simulation::one_step() {
     if (step_ % sort_interval_ == 0)
         resort();
     dt_ = std::min(dt_, end_time_ - time_);
-    global("dt") = dt_;
-    global("time") = time_;
-    global("dt_next") = std::numeric_limits<double>::infinity();
+    globals_["dt"] = dt_;
+    globals_["time"] = time_;
+    globals_["dt_next"] = std::numeric_limits<double>::infinity();
     StepInfo info{Phase::predictor, time_, dt_, step_};
     try {
+        const checked::StepScope running; // the checked build refuses direct access meanwhile
         for (int k = 0; k < 2; ++k) {
             info.phase = k == 0 ? Phase::predictor : Phase::corrector;
             if (graphs_.empty())
@@ -411,7 +420,7 @@ void Simulation::one_step() {
     ++step_;
     check_health();
     check_excluded();
-    const double next = global("dt_next");
+    const double next = globals_["dt_next"];
     if (std::isfinite(next))
         dt_ = next;
     step_ns_ += now_ns() - t0;
@@ -591,6 +600,8 @@ void Simulation::progress(bool force) {
                   "t = %.4f / %.4f s  step %lld  dt %.3e s  %.3g particles/s  ETA %s", time_,
                   end_time_, static_cast<long long>(step_), dt_, rate, hms(eta).c_str());
     if (tty_ && !options_.quiet) {
+        // On a terminal one status line redrawn in place (\r), not a message: the only output
+        // besides spdlog's, which every message goes through.
         if (force || now - last_progress_ > 250'000'000) {
             std::fprintf(stderr, "\r%s   ", line);
             if (force)

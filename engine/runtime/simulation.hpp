@@ -58,8 +58,14 @@ public:
     const ParticleStore& store() const { return store_; }
     const Domain& domain() const { return domain_; }
     const CellGrid& grid() const { return grid_; }
-    CellList& cells() { return cells_; }
-    const CellList& cells() const { return cells_; }
+    /// The cell list, outside the step graph (a node reads it as "struct:cell_list", through
+    /// cell_list(); the checked build refuses this during a step).
+    const CellList& cells() const {
+        checked::outside_step("the cell list");
+        return cells_;
+    }
+    /// The cell list as the resource "struct:cell_list" (NodeContext::read).
+    Shared<const CellList> cell_list() const { return {struct_res("cell_list"), cells_}; }
     const std::string& case_name() const { return case_name_; }
     const std::filesystem::path& out_dir() const { return out_dir_; }
     bool writes_output() const { return options_.write_output; }
@@ -74,8 +80,9 @@ public:
     void set_param(const std::string& name, double v) { params_[name] = v; }
     double param(const std::string& name) const;
     bool has_param(const std::string& name) const { return params_.count(name) != 0; }
-    /// Named global scalars read/written by nodes (declared as "global:<name>"). Stable addresses.
-    double& global(const std::string& name) { return globals_[name]; }
+    /// A named global scalar that nodes read and write, as the resource "global:<name>" (made
+    /// on first use; the address is stable).
+    Shared<double> global(const std::string& name) { return {global_res(name), globals_[name]}; }
     /// Removes the particles for which drop(i) is true, keeping the others in order. For set-up
     /// only (resolve_overlaps); returns how many were removed.
     std::size_t remove_particles(const std::function<bool(Index)>& drop);
@@ -90,9 +97,11 @@ public:
             throw Error("shared object '" + name + "' is used as two different types");
         return *static_cast<T*>(it->second.object.get());
     }
-    /// Registers a named time-step limit (call in configure()); the address stays valid.
-    DtLimit& add_dt_limit(const std::string& term);
-    const std::map<std::string, DtLimit>& dt_limits() const { return dt_limits_; }
+    /// Registers a named time-step limit (call in configure()), the resource
+    /// "global:dt_limit.<term>" that the module's node writes.
+    Shared<DtLimit> add_dt_limit(const std::string& term);
+    /// The registered limits, as the resources the CFL reduction reads.
+    std::vector<std::pair<std::string, Shared<const DtLimit>>> dt_limits() const;
     /// Interaction radius of the cell list; the largest asked for wins. Call in configure().
     void require_radius(double r) { radius_ = std::max(radius_, r); }
 

@@ -8,6 +8,7 @@
 #pragma once
 #include "blocks/contact.hpp"
 #include "blocks/rigid.hpp"
+#include "graph/node.hpp"
 #include "io/mesh.hpp"
 
 #include <array>
@@ -53,14 +54,10 @@ struct Body {
     Vec3d V = Vec3d::Zero(), V_n = Vec3d::Zero();
     Vec3d L = Vec3d::Zero(), L_n = Vec3d::Zero();
     Vec3d omega = Vec3d::Zero();
-    // Wrench of the latest half-step (without gravity and loads) and its parts: written by
-    // blocks.sum under struct:blocks.wrench, not struct:blocks.bodies (read them through that).
-    Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), F_fluid = Vec3d::Zero(), F_wall = Vec3d::Zero();
-    Vec3d T_fluid = Vec3d::Zero();
     Vec3d A = Vec3d::Zero(); ///< acceleration of the latest corrector
     // Maxima over the run.
     double max_disp = 0, max_speed = 0, max_acc = 0, max_rot = 0;
-    double unused2[2] = {0, 0}; ///< up to a whole multiple of the quaternions' alignment
+    double unused2[5] = {0, 0, 0, 0, 0}; ///< up to a whole multiple of the quaternions' alignment
 
     /// World position of a body-frame offset d (x = R + Q d) and the velocity of that point.
     Vec3d point(const Vec3d& d) const { return R + q * d; }
@@ -75,9 +72,20 @@ struct Body {
     }
 };
 static_assert(sizeof(Body) == 2 * sizeof(std::int32_t) + sizeof(std::array<long, 3>) +
-                                  2 * sizeof(std::uint32_t) + 4 * sizeof(double) + 3 * sizeof(Quatd) +
-                                  15 * sizeof(Vec3d) + 6 * sizeof(double),
+                                  2 * sizeof(std::uint32_t) + 4 * sizeof(double) +
+                                  3 * sizeof(Quatd) + 10 * sizeof(Vec3d) + 9 * sizeof(double),
               "Body has implicit padding: name it (unused*) so checkpoints are reproducible");
+
+/// The wrench on one body in the latest half-step (without gravity and loads) and its parts:
+/// a table of its own (struct:blocks.wrench, written by blocks.sum and, with the sub-cycle, by
+/// blocks.integrate), apart from the body table (struct:blocks.bodies) that other nodes read
+/// meanwhile.
+struct BodyWrench {
+    Vec3d F = Vec3d::Zero(), T = Vec3d::Zero();             ///< all of it
+    Vec3d F_fluid = Vec3d::Zero(), T_fluid = Vec3d::Zero(); ///< the fluid's part
+    Vec3d F_wall = Vec3d::Zero(); ///< the walls' contact force (the sub-cycle's mean)
+};
+static_assert(sizeof(BodyWrench) == 5 * sizeof(Vec3d), "BodyWrench has implicit padding");
 
 /// Forces and torques (about each body's centre R) that another module adds to every body in
 /// each half-step. Register in configure(); the module's node declares writes(resource) and
@@ -92,13 +100,19 @@ static_assert(sizeof(Body) == 2 * sizeof(std::int32_t) + sizeof(std::array<long,
 /// end(true) commits the working state (after the step's corrector), end(false) drops it.
 /// substep returns the source's time-step limit on a sub-step, divided by the CFL factor as a
 /// dt limit is; initial_limit() the same before the first step.
+/// A source's force and torque on each body.
+struct SourceWrench {
+    std::vector<Vec3d> force, torque;
+};
 struct WrenchSource {
-    std::string resource;
-    const std::vector<Vec3d>* force = nullptr;
-    const std::vector<Vec3d>* torque = nullptr;
-    std::function<void()> begin;
-    std::function<double(bool corrector, double t_end)> substep;
-    std::function<void(bool keep)> end;
+    /// The wrench, under the resource blocks.sum declares it reads (and blocks.integrate, with
+    /// the sub-cycle, that it writes).
+    Shared<const SourceWrench> wrench;
+    /// The sub-cycle's hooks run in blocks.integrate and reach what they touch through its
+    /// context (blocks.integrate declares wrench and state written).
+    std::function<void(NodeContext&)> begin;
+    std::function<double(NodeContext&, bool corrector, double t_end)> substep;
+    std::function<void(NodeContext&, bool keep)> end;
     std::function<double()> initial_limit;
     /// The resource of the state the hooks change (blocks.integrate declares it written).
     std::string state;
@@ -109,6 +123,7 @@ struct BlockSystem {
     std::vector<Structure> structures;
     /// Filled in blocks' create_particles() (slots) and initialize() (mass, frame, state).
     std::vector<Body> bodies;
+    std::vector<BodyWrench> wrench; ///< per body, beside bodies
     /// Contact laws between structures s and t (laws[s * n + t]) and of structure s against walls.
     std::vector<ContactLaw> laws, wall_laws;
     std::vector<WrenchSource> wrench_sources;

@@ -123,6 +123,8 @@ public:
         for (int a = 0; a < 3; ++a)
             gravity_[a] = sim.param(std::string("gravity_") + "xyz"[a]);
         sys_ = &sim.shared<BlockSystem>("blocks");
+        bodies_ = Shared<std::vector<Body>>(struct_res("blocks.bodies"), sys_->bodies);
+        wrench_ = Shared<std::vector<BodyWrench>>(struct_res("blocks.wrench"), sys_->wrench);
         sys_->dp = dp_;
         Section b = root.table("blocks");
         wall_force_ = b.boolean("wall_force", false);
@@ -167,7 +169,7 @@ public:
         sph_.beta_h = sim.param("beta_h");
         kernel_ = WendlandC2(h_);
         sph_const_ = SphConst(sph_, kernel_);
-        limit_ = &sim.add_dt_limit("contact");
+        limit_ = sim.add_dt_limit("contact");
         // Contacts need neighbours up to sqrt(3) dp (a cell's corner); the kernel's 2h covers
         // that for coefh >= 1, a smaller coefh asks for it.
         sim.require_radius(std::sqrt(3.0) * dp_ * (1 + 1e-9));
@@ -211,7 +213,17 @@ public:
                 d.field("viscosity",
                         {.type = FieldType::f32, .kinds = kind_bit(Kind::fluid), .output = true});
 
-        // The block particles are blocks.slots (blocks.contacts renews it after a re-sort).
+        // The block particles, by slot (blocks.slots): renewed after a re-sort, before any node
+        // that visits the block particles through it.
+        d.node("slots", stage::kNeighbors)
+            .reads(field_res("kind"))
+            .reads(field_res("block_slot"))
+            .writes(struct_res("blocks.slots"))
+            .body = [this](NodeContext& c) {
+            if (c.generation() != generation_)
+                rebuild_slots(c.write(slots_), c.read<std::uint8_t>(kind_),
+                              c.read<std::int32_t>(slot_), c.generation());
+        };
         auto& f = d.node("fluid", stage::kForces)
                       .reads(struct_res("cell_list"))
                       .reads(struct_res("blocks.slots"))
@@ -250,9 +262,10 @@ public:
             .reads(field_res("block_slot"))
             .reads(field_res("block_arm"))
             .reads(field_res("wall_normal"))
+            .reads(field_res("id"))
             .reads(struct_res("blocks.bodies"))
+            .reads(struct_res("blocks.slots"))
             .reads(global_res("dt"))
-            .writes(struct_res("blocks.slots"))
             .writes(struct_res("blocks.contacts"))
             .writes(global_res("dt_limit.contact"))
             .body = [this](NodeContext& c) { contacts(c); };
@@ -261,12 +274,13 @@ public:
                              .reads(field_res("fluid_force"))
                              .reads(field_res("block_arm"))
                              .reads(field_res("kind"))
+                             .reads(struct_res("blocks.bodies"))
                              .reads(struct_res("blocks.slots"))
                              .reads(struct_res("blocks.contacts"))
                              .writes(struct_res("blocks.wrench"));
         if (sys_)
             for (const auto& w : sys_->wrench_sources)
-                sum_node.reads(w.resource);
+                sum_node.reads(w.wrench.resource());
         sum_node.body = [this](NodeContext& c) { sum(c); };
 
         auto& integrate_node = d.node("integrate", stage::kIntegrate)
@@ -275,16 +289,19 @@ public:
                                    .reads(global_res("dt"))
                                    .reads(field_res("block_offset"))
                                    .writes(struct_res("blocks.bodies"))
+                                   .writes(struct_res("blocks.metrics"))
                                    .writes(field_res("position"))
                                    .writes(field_res("velocity"))
                                    .writes(field_res("block_arm"));
         if (sys_ && sys_->subcycle) {
             // The sub-cycle evaluates the contacts and the other sources itself.
             integrate_node.writes(struct_res("blocks.contacts"))
+                .writes(struct_res("blocks.wrench"))
+                .reads(field_res("id"))
                 .reads(field_res("block_id"))
                 .reads(field_res("wall_normal"));
             for (const auto& w : sys_->wrench_sources) {
-                integrate_node.writes(w.resource);
+                integrate_node.writes(w.wrench.resource());
                 if (!w.state.empty())
                     integrate_node.writes(w.state);
             }
@@ -395,6 +412,7 @@ public:
                                 "coarser)",
                                 S.line, bi, bj, bk, S.name));
                         sys_->bodies.push_back(body);
+                        sys_->wrench.emplace_back();
                     }
         }
     }
@@ -434,7 +452,7 @@ public:
                 bid[i] = -1;
         nslots_ = sys_->bodies.empty() ? 0 : sys_->bodies.back().slot_end;
         index_.assign(nslots_, 0);
-        rebuild_slots(st);
+        rebuild_slots(index_, st.kinds(), st.get<std::int32_t>(slot_), st.generation());
         const auto pos = st.positions();
         auto off = st.get<Vec3d>(offset_);
         auto arm = st.get<Vec3d>(arm_);
@@ -473,20 +491,20 @@ public:
         }
         // Contacts are searched from surface particles only (ContactKernel::active): the
         // tables hold rows for those alone.
-        springs_.assign(std::size_t(nrows_) * kMaxContacts, Spring{});
-        nsprings_.assign(nslots_, 0);
-        cand_.assign(std::size_t(nrows_) * kMaxContacts, Candidate{});
-        ncand_.assign(nslots_, 0);
-        contact_force_.assign(nslots_, Vec3d::Zero());
-        wall_contact_.assign(nslots_, Vec3d::Zero());
-        slot_limit_.assign(nslots_, DtLimit{});
+        ct_.springs.assign(std::size_t(nrows_) * kMaxContacts, Spring{});
+        ct_.nsprings.assign(nslots_, 0);
+        ct_.cand.assign(std::size_t(nrows_) * kMaxContacts, Candidate{});
+        ct_.ncand.assign(nslots_, 0);
+        ct_.force.assign(nslots_, Vec3d::Zero());
+        ct_.wall.assign(nslots_, Vec3d::Zero());
+        ct_.slot_limit.assign(nslots_, DtLimit{});
         neff_.assign(sys_->bodies.size() * (sys_->bodies.size() + 1), 0.0);
         cfl_ = sim.has_param("cfl") ? sim.param("cfl") : 0.2;
         if (subcycle_) {
             for (const auto& w : sys_->wrench_sources)
                 if (!w.substep || !w.begin || !w.end || !w.initial_limit)
                     throw Error("blocks: [blocks] subcycle = true, but the force source '" +
-                                w.resource + "' cannot be evaluated in sub-steps");
+                                w.wrench.resource() + "' cannot be evaluated in sub-steps");
             sub_arm_.assign(nslots_, Vec3d::Zero());
             wall_mean_.assign(sys_->bodies.size(), Vec3d::Zero());
             dem_dt_ = 0; // set at the first sub-cycle, once every source is initialised
@@ -600,9 +618,9 @@ public:
         Vec3d total = Vec3d::Zero();
         std::vector<Vec3d> per(sys_->structures.size(), Vec3d::Zero());
         for (std::size_t i = 0; i < sys_->bodies.size(); ++i) {
-            row(double(i), sys_->bodies[i].F_fluid, Vec3d::Zero());
-            per[sys_->bodies[i].structure] += sys_->bodies[i].F_fluid;
-            total += sys_->bodies[i].F_fluid;
+            row(double(i), sys_->wrench[i].F_fluid, Vec3d::Zero());
+            per[sys_->bodies[i].structure] += sys_->wrench[i].F_fluid;
+            total += sys_->wrench[i].F_fluid;
         }
         for (std::size_t s = 0; s < per.size(); ++s)
             row(-1.0 - double(s), per[s], Vec3d::Zero());
@@ -616,9 +634,9 @@ public:
     /// half-step to half-step; the rest is here because a later node may read it before it
     /// rewrites it.
     template <class IO, class Self> static void carried(IO io, Self& m) {
-        io("contact_force", m.contact_force_);
-        io("wall_contact", m.wall_contact_);
-        io("slot_limit", m.slot_limit_);
+        io("contact_force", m.ct_.force);
+        io("wall_contact", m.ct_.wall);
+        io("slot_limit", m.ct_.slot_limit);
         io("neff", m.neff_);
         io("frames", m.frames_);
         io("outside", m.outside_);
@@ -640,8 +658,9 @@ public:
 
     void save_state(const Simulation&, StateWriter& w) const override {
         w.put("bodies", sys_->bodies);
-        put_packed(w, "candidates", cand_, ncand_);
-        put_packed(w, "springs", springs_, nsprings_);
+        w.put("wrench", sys_->wrench);
+        put_packed(w, "candidates", ct_.cand, ct_.ncand);
+        put_packed(w, "springs", ct_.springs, ct_.nsprings);
         put_packed(w, "saved_springs", saved_springs_, saved_nsprings_);
         carried(StateSave{w}, *this);
         metrics_.save(w);
@@ -652,8 +671,12 @@ public:
         r.get("bodies", bodies);
         r.expect_size("bodies", bodies, sys_->bodies.size());
         sys_->bodies = std::move(bodies);
-        get_packed(r, "candidates", cand_, ncand_);
-        get_packed(r, "springs", springs_, nsprings_);
+        std::vector<BodyWrench> wrench;
+        r.get("wrench", wrench);
+        r.expect_size("wrench", wrench, sys_->bodies.size());
+        sys_->wrench = std::move(wrench);
+        get_packed(r, "candidates", ct_.cand, ct_.ncand);
+        get_packed(r, "springs", ct_.springs, ct_.nsprings);
         get_packed(r, "saved_springs", saved_springs_, saved_nsprings_);
         carried(StateLoad{r}, *this);
         metrics_.load(r);
@@ -831,15 +854,17 @@ private:
     }
 
     /// Slot -> store index, after particles were added or re-sorted.
-    void rebuild_slots(const ParticleStore& st) {
-        const auto kind = st.kinds();
-        const auto slot = st.get<std::int32_t>(slot_);
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, st.size(), 4096), [&](const auto& r) {
-            for (std::size_t i = r.begin(); i < r.end(); ++i)
-                if (kind[i] == kBlock)
-                    index_[slot[i]] = static_cast<Index>(i);
-        });
-        generation_ = st.generation();
+    /// index[slot] = the store index of the block particle in that slot, for the particle
+    /// order of `generation`.
+    void rebuild_slots(std::vector<Index>& index, std::span<const std::uint8_t> kind,
+                       std::span<const std::int32_t> slot, std::uint64_t generation) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, kind.size(), 4096),
+                          [&](const auto& r) {
+                              for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                  if (kind[i] == kBlock)
+                                      index[slot[i]] = static_cast<Index>(i);
+                          });
+        generation_ = generation;
     }
 
     // --- blocks.fluid -----------------------------------------------------------------------
@@ -849,7 +874,8 @@ private:
         std::span<const Vec3f> vel;
         std::span<const float> rho, pres, eta;
         std::span<Vec3f> force;
-        float support2; ///< the cut-off test of sph.forces and hbp.forces (float)
+        float support2;               ///< the cut-off test of sph.forces and hbp.forces (float)
+        std::span<const Index> slots; ///< blocks.slots: the block particles
         using Acc = Vec3f;
         /// dx and r2 bit for bit as sph.forces sees the pair (from the other side).
         static constexpr bool kCellOffsets = true;
@@ -857,7 +883,7 @@ private:
         std::optional<std::span<const Index>> subset() const {
             if (m.wall_force_)
                 return std::nullopt;
-            return std::span<const Index>(m.index_.data(), m.nslots_);
+            return slots;
         }
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
@@ -894,13 +920,14 @@ private:
         std::span<const float> rho, eta;
         std::span<Vec3f> force;
         float support2;
+        std::span<const Index> slots; ///< blocks.slots: the block particles
         using Acc = Vec3f;
         static constexpr bool kCellOffsets = true;
         /// The block particles alone, unless the walls' force is wanted too.
         std::optional<std::span<const Index>> subset() const {
             if (m.wall_force_)
                 return std::nullopt;
-            return std::span<const Index>(m.index_.data(), m.nslots_);
+            return slots;
         }
         bool active(Index i) const {
             return kind[i] == kBlock || (m.wall_force_ && kind[i] == kWall);
@@ -918,8 +945,13 @@ private:
         void end(Index k, const Acc& a) const { force[k] += static_cast<float>(m.sph_.mass) * a; }
     };
 
+    /// The block particles (blocks.slots), as the node reads them.
+    std::span<const Index> block_particles(NodeContext& c) const {
+        return std::span<const Index>(c.read(slots_).data(), nslots_);
+    }
+
     void fluid_viscous(NodeContext& c) {
-        if (sys_->bodies.empty() && !wall_force_)
+        if (nslots_ == 0 && !wall_force_)
             return;
         FluidViscousKernel k{*this,
                              c.read<std::uint8_t>(kind_),
@@ -928,12 +960,13 @@ private:
                              c.read<float>(rho_),
                              c.read<float>(viscosity_),
                              c.write<Vec3f>(fluid_force_),
-                             static_cast<float>(kernel_.support() * kernel_.support())};
-        gather_pairs(sim_->cells(), k);
+                             static_cast<float>(kernel_.support() * kernel_.support()),
+                             block_particles(c)};
+        gather_pairs(c.read(sim_->cell_list()), k);
     }
 
     void fluid(NodeContext& c) {
-        if (sys_->bodies.empty() && !wall_force_)
+        if (nslots_ == 0 && !wall_force_)
             return;
         FluidKernel k{*this,
                       c.read<std::uint8_t>(kind_),
@@ -943,8 +976,9 @@ private:
                       viscous_ && !implicit_viscous_ ? c.read<float>(viscosity_)
                                                      : std::span<const float>{},
                       c.write<Vec3f>(fluid_force_),
-                      static_cast<float>(kernel_.support() * kernel_.support())};
-        gather_pairs(sim_->cells(), k);
+                      static_cast<float>(kernel_.support() * kernel_.support()),
+                      block_particles(c)};
+        gather_pairs(c.read(sim_->cell_list()), k);
     }
 
     // --- blocks.contacts ----------------------------------------------------------------------
@@ -958,15 +992,14 @@ private:
         std::span<const Vec3d> pos;
         const std::vector<Eigen::Matrix3d>& frames;
         double r2max;
+        std::span<const Index> slots; ///< blocks.slots: the block particles
         struct Acc {};
         /// Only block particles make contacts.
-        std::optional<std::span<const Index>> subset() const {
-            return std::span<const Index>(m.index_.data(), m.nslots_);
-        }
+        std::optional<std::span<const Index>> subset() const { return slots; }
         bool active(Index i) const { return kind[i] == kBlock && m.surface_[slot[i]]; }
         double radius2() const { return r2max; }
         bool fluid_only(Index) const { return false; }
-        void begin(Index i, Acc&) const { m.ncand_[slot[i]] = 0; }
+        void begin(Index i, Acc&) const { m.ct_.ncand[slot[i]] = 0; }
         void pair(Index k, Index l, const Vec3d& dx, double r2, Acc&) const {
             if (r2 >= r2max || kind[l] == kFluid || (kind[l] != kWall && kind[l] != kBlock))
                 return;
@@ -1000,10 +1033,10 @@ private:
                 cd.shift = dx - ((a.R + arm[k]) - xl);
             }
             const std::uint32_t s = slot[k];
-            if (m.ncand_[s] >= kMaxContacts)
+            if (m.ct_.ncand[s] >= kMaxContacts)
                 throw Error("blocks: particle " + std::to_string(id[k]) + " has more than " +
                             std::to_string(kMaxContacts) + " contacts (overlapping structures?)");
-            m.cand_[m.at(s, m.ncand_[s]++)] = cd;
+            m.ct_.cand[m.at(s, m.ct_.ncand[s]++)] = cd;
         }
         void end(Index, const Acc&) const {}
     };
@@ -1017,36 +1050,43 @@ private:
     }
 
     void contacts(NodeContext& c) {
-        if (sys_->bodies.empty())
+        if (nslots_ == 0)
             return;
-        auto& st = c.store();
-        if (st.generation() != generation_)
-            rebuild_slots(st);
+        // What the node declared, taken from its context (the kernel and evaluate_contacts
+        // below work on these tables).
+        const std::vector<Body>& bodies = c.read(bodies_);
+        c.write(contacts_);
         const bool corr = c.phase() == Phase::corrector;
         const double dt = c.step().dt;
         std::vector<Eigen::Matrix3d>& frames = frames_;
-        frames.resize(sys_->bodies.size());
-        for (std::size_t b = 0; b < sys_->bodies.size(); ++b)
-            frames[b] = sys_->bodies[b].turn().toRotationMatrix();
+        frames.resize(bodies.size());
+        for (std::size_t b = 0; b < bodies.size(); ++b)
+            frames[b] = bodies[b].turn().toRotationMatrix();
         const auto slot = c.read<std::int32_t>(slot_);
         const auto bid = c.read<std::int32_t>(block_id_);
-        const auto own_id = std::as_const(st).get<ParticleId>(id_);
-        ContactKernel k{*this, c.read<std::uint8_t>(kind_),
-                        // id is never written during a step (engine-owned, set at creation).
-                        std::as_const(st).get<ParticleId>(id_), bid, slot, c.read<Vec3d>(arm_),
-                        c.read<Vec3f>(normal_), c.read<Vec3d>(pos_), frames,
-                        3.0 * dp_ * dp_ * (1 + 1e-9)};
-        gather(sim_->cells(), c.read<Vec3d>(pos_), k);
+        const auto own_id = c.read<ParticleId>(id_);
+        ContactKernel k{*this,
+                        c.read<std::uint8_t>(kind_),
+                        own_id,
+                        bid,
+                        slot,
+                        c.read<Vec3d>(arm_),
+                        c.read<Vec3f>(normal_),
+                        c.read<Vec3d>(pos_),
+                        frames,
+                        3.0 * dp_ * dp_ * (1 + 1e-9),
+                        block_particles(c)};
+        gather(c.read(sim_->cell_list()), c.read<Vec3d>(pos_), k);
         if (subcycle_) {
             // The forces come in blocks.integrate's sub-steps; here only the travel limit.
-            *limit_ = DtLimit{cfl_travel_dt(), 0};
+            c.write(limit_) = DtLimit{cfl_travel_dt(), 0};
             return;
         }
-        *limit_ = evaluate_contacts(corr ? 0.5 * dt : 0, dt, corr, own_id, bid);
+        c.write(limit_) = evaluate_contacts(corr ? 0.5 * dt : 0, dt, corr, own_id, bid);
     }
 
-    /// Contact forces of the candidates that are active (into contact_force_, wall_contact_):
-    /// the tangential springs start from springs_ and advance h_force for the force; with
+    /// Contact forces of the candidates that are active (into ct_.force, ct_.wall):
+    /// the tangential springs start from ct_.springs and advance h_force for the force; with
     /// `keep` the springs advanced h_keep are stored back. Returns the contact time limit.
     DtLimit evaluate_contacts(double h_force, double h_keep, bool keep_springs,
                               std::span<const ParticleId> own_id,
@@ -1059,8 +1099,8 @@ private:
         tbb::parallel_for(std::size_t(0), nb, [&](std::size_t A) {
             const Body& a = sys_->bodies[A];
             for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
-                for (int q = 0; q < ncand_[s]; ++q) {
-                    const Candidate& cd = cand_[at(s, q)];
+                for (int q = 0; q < ct_.ncand[s]; ++q) {
+                    const Candidate& cd = ct_.cand[at(s, q)];
                     // Row A owns pairs with B > A and walls: written by this task only.
                     if (cd.active && cd.g.touching() && (cd.body < 0 || cd.body > int(A)))
                         neff_[neff_index(int(A), cd.body)] += cd.g.w;
@@ -1076,13 +1116,13 @@ private:
                 const Body& a = sys_->bodies[A];
                 Vec3d f = Vec3d::Zero(), fw = Vec3d::Zero();
                 DtLimit lim;
-                Spring* keep = row_[s] >= 0 ? &springs_[at(s, 0)] : nullptr; // interior: none
+                Spring* keep = row_[s] >= 0 ? &ct_.springs[at(s, 0)] : nullptr; // interior: none
                 Spring old[kMaxContacts];
-                const int nold = nsprings_[s];
+                const int nold = ct_.nsprings[s];
                 std::copy(keep, keep + nold, old);
                 int nkeep = 0;
-                for (int q = 0; q < ncand_[s]; ++q) {
-                    const Candidate& cd = cand_[at(s, q)];
+                for (int q = 0; q < ct_.ncand[s]; ++q) {
+                    const Candidate& cd = ct_.cand[at(s, q)];
                     if (!cd.active)
                         continue;
                     const ContactLaw& law =
@@ -1130,23 +1170,23 @@ private:
                     take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, own_id[i]);
                 }
                 if (keep_springs)
-                    nsprings_[s] = nkeep; // the springs of the step are committed here only
-                contact_force_[s] = f;
-                wall_contact_[s] = fw;
-                slot_limit_[s] = lim;
+                    ct_.nsprings[s] = nkeep; // the springs of the step are committed here only
+                ct_.force[s] = f;
+                ct_.wall[s] = fw;
+                ct_.slot_limit[s] = lim;
             }
         });
         DtLimit lim;
         for (std::uint32_t s = 0; s < nslots_; ++s)
-            take(lim, slot_limit_[s].dt, slot_limit_[s].id);
+            take(lim, ct_.slot_limit[s].dt, ct_.slot_limit[s].id);
         return lim;
     }
 
     /// Force of the walls on fluid and blocks in the latest half-step (with wall_force).
     Vec3d wall_total() const {
         Vec3d f = -walls_fluid_;
-        for (const auto& b : sys_->bodies)
-            f += b.F_wall;
+        for (const auto& w : sys_->wrench)
+            f += w.F_wall;
         return f;
     }
 
@@ -1159,31 +1199,39 @@ private:
     void sum(NodeContext& c) {
         const auto ff = c.read<Vec3f>(fluid_force_);
         const auto arm = c.read<Vec3d>(arm_);
-        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
-            Body& b = sys_->bodies[bi];
+        const std::vector<Body>& bodies = c.read(bodies_);
+        std::vector<BodyWrench>& wrench = c.write(wrench_);
+        const std::vector<Index>& index = c.read(slots_);
+        const Contacts& ct = c.read(contacts_);
+        std::vector<const SourceWrench*> sources;
+        for (const auto& w : sys_->wrench_sources)
+            sources.push_back(&c.read(w.wrench));
+        tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t bi) {
+            const Body& b = bodies[bi];
             Vec3d F = Vec3d::Zero(), T = Vec3d::Zero(), Ff = Vec3d::Zero(), Fw = Vec3d::Zero();
             Vec3d Tf = Vec3d::Zero();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
-                const Index i = index_[s];
+                const Index i = index[s];
                 const Vec3d fl = ff[i].cast<double>();
-                const Vec3d f = fl + contact_force_[s];
+                const Vec3d f = fl + ct.force[s];
                 F += f;
                 T += arm[i].cross(f);
                 Ff += fl;
                 Tf += arm[i].cross(fl);
-                Fw += wall_contact_[s];
+                Fw += ct.wall[s];
             }
             // Other modules' forces on whole bodies (e.g. bonds), in registration order.
-            for (const auto& w : sys_->wrench_sources) {
-                F += (*w.force)[bi];
-                T += (*w.torque)[bi];
+            for (const SourceWrench* w : sources) {
+                F += w->force[bi];
+                T += w->torque[bi];
             }
-            b.F = F;
-            b.T = T;
-            b.F_fluid = Ff;
-            b.T_fluid = Tf;
+            BodyWrench& out = wrench[bi];
+            out.F = F;
+            out.T = T;
+            out.F_fluid = Ff;
+            out.T_fluid = Tf;
             if (!subcycle_)
-                b.F_wall = Fw; // the sub-cycle sets its mean over the sub-steps
+                out.F_wall = Fw; // the sub-cycle sets its mean over the sub-steps
         });
         if (wall_force_) {
             const auto kind = c.read<std::uint8_t>(kind_);
@@ -1201,8 +1249,19 @@ private:
 
     // --- blocks.integrate ---------------------------------------------------------------------
     void integrate(NodeContext& c) {
-        if (sys_->bodies.empty())
+        if (nslots_ == 0)
             return;
+        // What the node declared, taken from its context (the helpers below work on these
+        // tables); the sub-cycle also writes the wrench and the contacts.
+        c.write(bodies_);
+        c.read(slots_);
+        c.write(metrics_h_);
+        if (subcycle_) {
+            c.write(wrench_);
+            c.write(contacts_);
+        } else {
+            c.read(wrench_);
+        }
         const bool pred = c.phase() == Phase::predictor;
         const double dt = c.step().dt;
         // External loads at the time of the rates: t_n in the predictor, t_n+1/2 in the corrector.
@@ -1220,8 +1279,8 @@ private:
             }
         if (!pred) {
             Vec3d total = Vec3d::Zero();
-            for (const auto& b : sys_->bodies)
-                total += b.F_fluid;
+            for (const auto& w : sys_->wrench)
+                total += w.F_fluid;
             peak_fluid_force_ = std::max(peak_fluid_force_, total.norm());
             metrics_.update(*sys_, t_rates);
             if (wall_force_) {
@@ -1305,11 +1364,14 @@ private:
         const auto pos = c.read<Vec3d>(pos_);
         const auto normal = c.read<Vec3f>(normal_);
         const auto bid = c.read<std::int32_t>(block_id_);
-        const auto own_id = std::as_const(c.store()).get<ParticleId>(id_);
-        saved_springs_ = springs_;
-        saved_nsprings_ = nsprings_;
-        for (auto& w : sys_->wrench_sources)
-            w.begin();
+        const auto own_id = c.read<ParticleId>(id_);
+        saved_springs_ = ct_.springs;
+        saved_nsprings_ = ct_.nsprings;
+        std::vector<const SourceWrench*> sources;
+        for (auto& w : sys_->wrench_sources) {
+            w.begin(c);
+            sources.push_back(&c.read(w.wrench));
+        }
         // m sub-steps over the half-step's duration; a sub-step whose own limit is shorter (an
         // impact begins) re-divides what is left of it.
         const double duration = pred ? 0.5 * dt : dt;
@@ -1324,8 +1386,8 @@ private:
                 const DtLimit lim = evaluate_contacts(corr ? 0.5 * tau : 0, tau, corr, own_id, bid);
                 limit = std::min(limit, cfl_ * lim.dt);
                 for (auto& w : sys_->wrench_sources)
-                    limit = std::min(limit, cfl_ * w.substep(corr, t0 + done + tau));
-                dem_wrench(corr ? tau / duration : 0.0);
+                    limit = std::min(limit, cfl_ * w.substep(c, corr, t0 + done + tau));
+                dem_wrench(corr ? tau / duration : 0.0, sources);
                 advance_bodies(!corr, tau, t0 + done + (corr ? 0.5 * tau : 0.0));
             }
             next_dem_dt_ = std::min(next_dem_dt_, limit);
@@ -1338,13 +1400,13 @@ private:
             substeps_run_ += 1;
         }
         if (pred) {
-            springs_.swap(saved_springs_);
-            nsprings_.swap(saved_nsprings_);
+            ct_.springs.swap(saved_springs_);
+            ct_.nsprings.swap(saved_nsprings_);
         } else {
             if (std::isfinite(next_dem_dt_))
                 dem_dt_ = next_dem_dt_;
             for (std::size_t bi = 0; bi < bodies.size(); ++bi)
-                bodies[bi].F_wall = wall_mean_[bi];
+                sys_->wrench[bi].F_wall = wall_mean_[bi];
         }
         // The candidates were found at the half-step's start within sqrt(3) dp: a pair stays
         // covered while neither point moved more than half of (sqrt(3) - 1) dp.
@@ -1354,7 +1416,7 @@ private:
                         " dp within one step of the DEM sub-cycle, more than its contact "
                         "candidates cover (0.37 dp): lower [sph] cfl");
         for (auto& w : sys_->wrench_sources)
-            w.end(!pred);
+            w.end(c, !pred);
     }
 
     /// Contact geometry and relative velocity of every candidate at the bodies' current state
@@ -1376,8 +1438,8 @@ private:
                 const Vec3d xk = a.R + sub_arm_[s];
                 const Vec3d vk = a.V + a.omega.cross(sub_arm_[s]);
                 travel_[A] = std::max(travel_[A], (xk - ref_[s]).norm());
-                for (int q = 0; q < ncand_[s]; ++q) {
-                    Candidate& cd = cand_[at(s, q)];
+                for (int q = 0; q < ct_.ncand[s]; ++q) {
+                    Candidate& cd = ct_.cand[at(s, q)];
                     if (cd.body < 0) {
                         cd.g = wall_contact(xk - pos[cd.partner] + cd.shift,
                                             normal[cd.partner].cast<double>(), dp_);
@@ -1399,22 +1461,23 @@ private:
     /// sources, in slot and registration order.
     /// `share`: this sub-step's share of the half-step, weighting its wall contact force into
     /// the half-step's mean (F_wall, for forces.csv's wall row).
-    void dem_wrench(double share) {
+    void dem_wrench(double share, const std::vector<const SourceWrench*>& sources) {
         tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
-            Body& b = sys_->bodies[bi];
-            Vec3d F = b.F_fluid, T = b.T_fluid, Fw = Vec3d::Zero();
+            const Body& b = sys_->bodies[bi];
+            BodyWrench& out = sys_->wrench[bi];
+            Vec3d F = out.F_fluid, T = out.T_fluid, Fw = Vec3d::Zero();
             for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s) {
-                F += contact_force_[s];
-                T += sub_arm_[s].cross(contact_force_[s]);
-                Fw += wall_contact_[s];
+                F += ct_.force[s];
+                T += sub_arm_[s].cross(ct_.force[s]);
+                Fw += ct_.wall[s];
             }
             wall_mean_[bi] += share * Fw;
-            for (const auto& w : sys_->wrench_sources) {
-                F += (*w.force)[bi];
-                T += (*w.torque)[bi];
+            for (const SourceWrench* w : sources) {
+                F += w->force[bi];
+                T += w->torque[bi];
             }
-            b.F = F;
-            b.T = T;
+            out.F = F;
+            out.T = T;
         });
     }
 
@@ -1432,8 +1495,8 @@ private:
         }
         for (std::size_t bi = 0; bi < sys_->bodies.size(); ++bi) {
             Body& b = sys_->bodies[bi];
-            const Vec3d A = (b.F + load_force_[bi]) / b.mass + gravity_;
-            const Vec3d T = b.T + load_torque_[bi];
+            const Vec3d A = (sys_->wrench[bi].F + load_force_[bi]) / b.mass + gravity_;
+            const Vec3d T = sys_->wrench[bi].T + load_torque_[bi];
             if (pred) {
                 b.R_n = b.R;
                 b.V_n = b.V;
@@ -1633,29 +1696,42 @@ private:
     std::vector<Load> loads_;
     std::uint32_t nslots_ = 0;
     std::vector<Index> index_; ///< slot -> store index
+    /// index_ as the resource its nodes declare: each takes it from its context on entry.
+    Shared<std::vector<Index>> slots_{struct_res("blocks.slots"), index_};
     std::uint64_t generation_ = ~std::uint64_t(0);
-    std::vector<Candidate> cand_;
-    std::vector<int> ncand_;
-    std::vector<Spring> springs_;
-    std::vector<int> nsprings_;
-    std::vector<Vec3d> contact_force_, wall_contact_;
-    std::vector<DtLimit> slot_limit_;
+    /// The contact tables (struct:blocks.contacts: blocks.contacts writes them, blocks.sum
+    /// reads the forces, the sub-cycle in blocks.integrate writes them).
+    struct Contacts {
+        std::vector<Candidate> cand; ///< per surface slot a row of kMaxContacts (row_)
+        std::vector<int> ncand;      ///< per slot, candidates in its row
+        std::vector<Spring> springs; ///< tangential springs, rows as cand
+        std::vector<int> nsprings;
+        std::vector<Vec3d> force, wall; ///< per slot: contact force, its part from walls
+        std::vector<DtLimit> slot_limit;
+    };
+    Contacts ct_;
+    Shared<Contacts> contacts_{struct_res("blocks.contacts"), ct_};
+    Shared<std::vector<Body>> bodies_;       ///< struct:blocks.bodies (sys_->bodies)
+    Shared<std::vector<BodyWrench>> wrench_; ///< struct:blocks.wrench (sys_->wrench)
     std::vector<double> neff_;
     std::vector<Eigen::Matrix3d> frames_;
     std::vector<char> outside_;
     std::vector<Vec3d> load_force_, load_torque_;
     std::vector<char> surface_; ///< per slot: on its block's surface
-    /// Per slot: its row of the contact tables (cand_, springs_), -1 inside a block.
+    /// Per slot: its row of the contact tables (ct_.cand, ct_.springs), -1 inside a block.
     std::vector<std::int32_t> row_;
     std::uint32_t nrows_ = 0;
     /// Entry q of surface slot s's row in the contact tables.
     std::size_t at(std::uint32_t s, int q) const {
         return std::size_t(row_[s]) * kMaxContacts + std::size_t(q);
     }
-    DtLimit* limit_ = nullptr;
+    Shared<DtLimit> limit_;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;
+    /// What run.json reports of the structures (struct:blocks.metrics, written by
+    /// blocks.integrate after each corrector, with peak_fluid_force_ and wall_impulse_).
     StructureMetrics metrics_;
+    Shared<StructureMetrics> metrics_h_{struct_res("blocks.metrics"), metrics_};
     // DEM sub-cycle.
     struct State0 {
         Vec3d R, V, L;

@@ -55,8 +55,8 @@ public:
     /// After each corrector: t_rates is the time at which the step's fluid force was evaluated.
     void update(const BlockSystem& sys, double t_rates) {
         std::vector<Vec3d> force(per_.size(), Vec3d::Zero());
-        for (const auto& b : sys.bodies)
-            force[b.structure] += b.F_fluid;
+        for (std::size_t b = 0; b < sys.bodies.size(); ++b)
+            force[sys.bodies[b].structure] += sys.wrench[b].F_fluid;
         for (std::size_t s = 0; s < per_.size(); ++s) {
             auto& m = per_[s];
             const double f = force[s].norm();

@@ -67,6 +67,19 @@ static_assert(sizeof(BondState) == 2 * sizeof(Vec3d) + 3 * sizeof(double),
               "BondState has implicit padding: checkpoints would not be reproducible");
 
 class BondsModule final : public Module {
+    /// The bond states (struct:bonds.state): committed, and the sub-cycle's working copy.
+    struct States {
+        std::vector<BondState> committed, work;
+    };
+    /// The half-step's evaluation (struct:bonds.wrench): per bond its force, midpoint and time
+    /// limit, and the wrench on each body that blocks.sum adds.
+    struct Evaluation {
+        std::vector<BondForce> force;
+        std::vector<Vec3d> mid;
+        std::vector<double> limits;
+        SourceWrench wrench;
+    };
+
 public:
     std::string name() const override { return "bonds"; }
     std::string description() const override {
@@ -123,22 +136,29 @@ public:
                     sys_->same_structure_contact_scale[k] = 1 - p_.alpha;
             return;
         }
-        WrenchSource w{struct_res("bonds.wrench"), &force_, &torque_};
-        // The DEM sub-cycle's hooks: a working copy of the bond states chains the sub-steps.
-        w.begin = [this] { work_ = state_; };
-        w.substep = [this](bool corr, double t_end) {
+        bodies_ = Shared<const std::vector<Body>>(struct_res("blocks.bodies"), sys_->bodies);
+        WrenchSource w{Shared<const SourceWrench>(struct_res("bonds.wrench"), eval_own_.wrench)};
+        // The DEM sub-cycle's hooks (blocks.integrate, which declares what they touch): a
+        // working copy of the bond states chains the sub-steps.
+        w.begin = [this](NodeContext& c) {
+            States& s = c.write(states_);
+            s.work = s.committed;
+        };
+        w.substep = [this](NodeContext& c, bool corr, double t_end) {
             if (bonds_.empty())
                 return std::numeric_limits<double>::infinity();
-            return update(work_, corr, t_end).dt;
+            return update(c, c.write(states_).work, corr, t_end).dt;
         };
-        w.end = [this](bool keep) {
-            if (keep)
-                state_.swap(work_);
+        w.end = [this](NodeContext& c, bool keep) {
+            if (keep) {
+                States& s = c.write(states_);
+                s.committed.swap(s.work);
+            }
         };
         w.initial_limit = [this] { return rest_dt() / cfl_; };
         w.state = struct_res("bonds.state");
         sys_->wrench_sources.push_back(std::move(w));
-        limit_ = &sim.add_dt_limit("bond");
+        limit_ = sim.add_dt_limit("bond");
     }
 
     void declare(Declarations& d) override {
@@ -163,12 +183,13 @@ public:
             return;
         }
         create_bonds(sim);
-        state_.assign(bonds_.size(), BondState{});
-        eval_.assign(bonds_.size(), BondForce{});
-        mid_.assign(bonds_.size(), Vec3d::Zero());
-        limits_.assign(bonds_.size(), std::numeric_limits<double>::infinity());
-        force_.assign(sys_->bodies.size(), Vec3d::Zero());
-        torque_.assign(sys_->bodies.size(), Vec3d::Zero());
+        states_->committed.assign(bonds_.size(), BondState{});
+        Evaluation& ev = *eval_;
+        ev.force.assign(bonds_.size(), BondForce{});
+        ev.mid.assign(bonds_.size(), Vec3d::Zero());
+        ev.limits.assign(bonds_.size(), std::numeric_limits<double>::infinity());
+        ev.wrench.force.assign(sys_->bodies.size(), Vec3d::Zero());
+        ev.wrench.torque.assign(sys_->bodies.size(), Vec3d::Zero());
         // Per body, its bonds in bond order with the sign of the force on it.
         by_body_begin_.assign(sys_->bodies.size() + 1, 0);
         for (const auto& b : bonds_) {
@@ -232,7 +253,7 @@ public:
             csv_.row({sim.time(), double(c.structure), double(c.total), double(c.intact),
                       double(c.yielded), double(c.broken)});
         std::size_t broken = 0;
-        for (const auto& s : state_)
+        for (const auto& s : committed())
             broken += s.broken != BreakMode::none;
         const bool changed = broken != written_broken_;
         if (changed) {
@@ -242,7 +263,7 @@ public:
         if (!first_logged_ && broken > 0) {
             first_logged_ = true;
             const auto [t, i] = first_break();
-            const auto& st = state_[i];
+            const auto& st = committed()[i];
             log::info("bonds: first break at t = {:.6g} s ({}) between block {} and {} of "
                       "structure '{}' at ({:.4g}, {:.4g}, {:.4g}) m",
                       t, st.broken == BreakMode::tension ? "tension" : "shear", bonds_[i].a,
@@ -269,19 +290,19 @@ public:
 
     /// What the module carries between steps besides the committed bond states (checkpoints).
     template <class IO, class Self> static void carried(IO io, Self& m) {
-        io("work", m.work_);
-        io("eval", m.eval_);
-        io("mid", m.mid_);
-        io("limits", m.limits_);
-        io("force", m.force_);
-        io("torque", m.torque_);
+        io("work", m.states_->work);
+        io("eval", m.eval_->force);
+        io("mid", m.eval_->mid);
+        io("limits", m.eval_->limits);
+        io("force", m.eval_->wrench.force);
+        io("torque", m.eval_->wrench.torque);
         io("first_logged", m.first_logged_);
         io("written_broken", m.written_broken_);
         io("logged_separated", m.logged_separated_);
     }
 
     void save_state(const Simulation&, StateWriter& w) const override {
-        w.put("state", state_);
+        w.put("state", committed());
         carried(StateSave{w}, *this);
     }
 
@@ -289,7 +310,7 @@ public:
         std::vector<BondState> state;
         r.get("state", state);
         r.expect_size("state", state, bonds_.size());
-        state_ = std::move(state);
+        states_->committed = std::move(state);
         carried(StateLoad{r}, *this);
     }
 
@@ -443,45 +464,46 @@ private:
     struct Ends {
         Vec3d xk, xl, mid, va, vb;
     };
-    Ends ends(const Bond& b) const {
-        const Body& A = sys_->bodies[b.a];
+    static Ends ends(const std::vector<Body>& bodies, const Bond& b) {
+        const Body& A = bodies[b.a];
         Ends e;
         e.xk = A.point(b.da);
-        e.xl = b.b >= 0 ? Vec3d(sys_->bodies[b.b].point(b.db) + b.shift) : Vec3d(b.db + b.shift);
+        e.xl = b.b >= 0 ? Vec3d(bodies[b.b].point(b.db) + b.shift) : Vec3d(b.db + b.shift);
         e.mid = 0.5 * (e.xk + e.xl);
         e.va = A.point_velocity(e.mid);
-        e.vb = b.b >= 0 ? sys_->bodies[b.b].point_velocity(e.mid - b.shift) : Vec3d::Zero();
+        e.vb = b.b >= 0 ? bodies[b.b].point_velocity(e.mid - b.shift) : Vec3d::Zero();
         return e;
     }
 
-    /// One bond's force at the bodies' state (into eval_, mid_, limits_) from its state in
-    /// `states`; with `corr` the new state is written back there (the step's corrector commits;
-    /// the predictor's is a trial).
-    void evaluate(std::size_t i, std::vector<BondState>& states, bool corr, double t_end) {
+    /// One bond's force at the bodies' state (into ev) from its state in `states`; with `corr`
+    /// the new state is written back there (the step's corrector commits; the predictor's is a
+    /// trial).
+    void evaluate(const std::vector<Body>& bodies, Evaluation& ev, std::size_t i,
+                  std::vector<BondState>& states, bool corr, double t_end) const {
         BondState& s = states[i];
         if (s.broken != BreakMode::none) {
-            eval_[i] = BondForce{};
-            eval_[i].broken = s.broken;
-            limits_[i] = std::numeric_limits<double>::infinity();
+            ev.force[i] = BondForce{};
+            ev.force[i].broken = s.broken;
+            ev.limits[i] = std::numeric_limits<double>::infinity();
             return;
         }
         const Bond& b = bonds_[i];
         const BondParams p = params(b);
-        const Ends e = ends(b);
+        const Ends e = ends(bodies, b);
         const Vec3d dx = e.xk - e.xl;
         const Vec3d v = e.va - e.vb;
         // The bond's axis and plastic offset turn with block a (the lower id, whose lattice
         // frame the contact also uses); a foundation bond's stay.
-        const Quatd qa = b.b >= 0 ? sys_->bodies[b.a].q : Quatd::Identity();
+        const Quatd qa = b.b >= 0 ? bodies[b.a].q : Quatd::Identity();
         const Vec3d n = qa * b.n0;
         const Vec3d xi_p = qa * s.xi_p;
         const BondForce f = bond_force(p, dx, n, b.d0, v, b.mstar, xi_p, s.up);
-        mid_[i] = e.mid;
-        limits_[i] = std::numeric_limits<double>::infinity();
+        ev.mid[i] = e.mid;
+        ev.limits[i] = std::numeric_limits<double>::infinity();
         if (f.broken == BreakMode::none) {
             const double along = dx.dot(n);
             const double xe = (dx - along * n - f.xi_p).norm();
-            limits_[i] = bond_time(p, along - b.d0, xe, b.mstar) / kDivisor / cfl_;
+            ev.limits[i] = bond_time(p, along - b.d0, xe, b.mstar) / kDivisor / cfl_;
         }
         if (corr) {
             // The step's state is committed here only (the predictor's is a trial).
@@ -490,10 +512,10 @@ private:
             if (f.broken != BreakMode::none) {
                 s.broken = f.broken;
                 s.break_time = t_end;
-                s.break_position = mid_[i];
+                s.break_position = ev.mid[i];
             }
         }
-        eval_[i] = f;
+        ev.force[i] = f;
     }
 
     // --- bonds.forces -------------------------------------------------------------------------
@@ -502,56 +524,59 @@ private:
             return;
         if (sys_->subcycle) {
             // blocks.integrate evaluates the bonds in its sub-steps (the hooks in configure).
-            *limit_ = DtLimit{};
+            c.write(limit_) = DtLimit{};
             return;
         }
         const bool corr = c.phase() == Phase::corrector;
         const double dt = c.step().dt;
-        *limit_ = update(state_, corr, c.step().time + dt);
+        c.write(limit_) = update(c, c.write(states_).committed, corr, c.step().time + dt);
     }
 
-    /// Every bond's force at the bodies' state, the wrench on each body (force_, torque_) and
-    /// the bonds' time-step limit.
-    DtLimit update(std::vector<BondState>& states, bool corr, double t_end) {
+    /// Every bond's force at the bodies' state, the wrench on each body and the bonds'
+    /// time-step limit, from the bond states `states` (bonds.state) in node c (bonds.forces, or
+    /// blocks.integrate's sub-steps).
+    DtLimit update(NodeContext& c, std::vector<BondState>& states, bool corr, double t_end) {
+        const std::vector<Body>& bodies = c.read(bodies_);
+        Evaluation& ev = c.write(eval_);
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, bonds_.size(), 256),
                           [&](const auto& r) {
                               for (std::size_t i = r.begin(); i < r.end(); ++i)
-                                  evaluate(i, states, corr, t_end);
+                                  evaluate(bodies, ev, i, states, corr, t_end);
                           });
         // Force and torque on each block, its bonds in bond order (no thread-count dependence).
-        tbb::parallel_for(std::size_t(0), sys_->bodies.size(), [&](std::size_t bi) {
-            const Body& B = sys_->bodies[bi];
+        tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t bi) {
+            const Body& B = bodies[bi];
             Vec3d F = Vec3d::Zero(), T = Vec3d::Zero();
             for (std::uint32_t j = by_body_begin_[bi]; j < by_body_begin_[bi + 1]; ++j) {
                 const std::int64_t e = by_body_[j];
                 const std::size_t i = std::size_t(std::abs(e) - 1);
-                if (eval_[i].broken != BreakMode::none)
+                if (ev.force[i].broken != BreakMode::none)
                     continue;
-                const Vec3d f = e > 0 ? eval_[i].f : Vec3d(-eval_[i].f);
+                const Vec3d f = e > 0 ? ev.force[i].f : Vec3d(-ev.force[i].f);
                 // Both ends take the force at the bond's midpoint: equal and opposite forces on
                 // one line of action keep the angular momentum of the pair.
-                Vec3d arm = mid_[i] - B.R;
+                Vec3d arm = ev.mid[i] - B.R;
                 if (e < 0)
                     arm -= bonds_[i].shift; // B's own image of the midpoint
                 F += f;
                 T += arm.cross(f);
             }
-            force_[bi] = F;
-            torque_[bi] = T;
+            ev.wrench.force[bi] = F;
+            ev.wrench.torque[bi] = T;
         });
         DtLimit lim;
         lim.dt = tbb::parallel_reduce(
-            tbb::blocked_range<std::size_t>(0, limits_.size(), 4096),
+            tbb::blocked_range<std::size_t>(0, ev.limits.size(), 4096),
             std::numeric_limits<double>::infinity(),
             [&](const auto& r, double m) {
                 for (std::size_t i = r.begin(); i < r.end(); ++i)
-                    m = std::min(m, limits_[i]);
+                    m = std::min(m, ev.limits[i]);
                 return m;
             },
             [](double x, double y) { return std::min(x, y); });
         if (std::isfinite(lim.dt))
-            for (std::size_t i = 0; i < limits_.size(); ++i)
-                if (limits_[i] == lim.dt) {
+            for (std::size_t i = 0; i < ev.limits.size(); ++i)
+                if (ev.limits[i] == lim.dt) {
                     lim.id = bonds_[i].id_k;
                     break;
                 }
@@ -573,7 +598,7 @@ private:
             }
         for (std::size_t i = 0; i < bonds_.size(); ++i) {
             Counts& c = out[row[bonds_[i].structure]];
-            const auto& s = state_[i];
+            const auto& s = committed()[i];
             ++c.total;
             if (s.broken != BreakMode::none) {
                 ++c.broken;
@@ -609,7 +634,7 @@ private:
             f.b = b.b;
             f.shift = b.shift;
             ++f.total;
-            const BondState& s = state_[i];
+            const BondState& s = committed()[i];
             if (s.broken == BreakMode::none)
                 continue;
             ++f.broken;
@@ -642,9 +667,9 @@ private:
     /// (time, bond) of the earliest break (lowest bond index among equal times).
     std::pair<double, std::size_t> first_break() const {
         std::pair<double, std::size_t> best{std::numeric_limits<double>::infinity(), 0};
-        for (std::size_t i = 0; i < state_.size(); ++i)
-            if (state_[i].broken != BreakMode::none && state_[i].break_time < best.first)
-                best = {state_[i].break_time, i};
+        for (std::size_t i = 0; i < committed().size(); ++i)
+            if (committed()[i].broken != BreakMode::none && committed()[i].break_time < best.first)
+                best = {committed()[i].break_time, i};
         return best;
     }
 
@@ -652,80 +677,49 @@ private:
     /// ParaView as points.
     void write_breaks(const Simulation& sim) const {
         std::vector<std::size_t> order;
-        for (std::size_t i = 0; i < state_.size(); ++i)
-            if (state_[i].broken != BreakMode::none)
+        for (std::size_t i = 0; i < committed().size(); ++i)
+            if (committed()[i].broken != BreakMode::none)
                 order.push_back(i);
         std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
-            return state_[x].break_time < state_[y].break_time;
+            return committed()[x].break_time < committed()[y].break_time;
         });
         const std::size_t n = order.size();
-        auto array = [&](const std::string& name, FieldType type, std::size_t comps, auto value) {
-            SnapshotArray a;
-            a.name = name;
-            a.type = type;
-            a.rows = n;
-            a.comps = comps;
-            using T = decltype(value(std::size_t(0), std::size_t(0)));
-            a.data.resize(n * comps * sizeof(T));
-            auto* p = reinterpret_cast<T*>(a.data.data());
-            for (std::size_t r = 0; r < n; ++r)
-                for (std::size_t k = 0; k < comps; ++k)
-                    p[r * comps + k] = value(order[r], k);
-            return a;
+        const std::vector<BondState>& state = committed();
+        auto of = [&](auto value) {
+            return [&, value](std::size_t r, std::size_t k) { return value(order[r], k); };
         };
         std::vector<SnapshotArray> arrays;
-        arrays.push_back(array("time", FieldType::f64, 1,
-                               [&](std::size_t i, std::size_t) { return state_[i].break_time; }));
-        arrays.push_back(array("position", FieldType::f64, 3, [&](std::size_t i, std::size_t k) {
-            return state_[i].break_position[int(k)];
-        }));
-        arrays.push_back(array("structure", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
-            return std::int32_t(bonds_[i].structure);
-        }));
-        arrays.push_back(array("block_a", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
-            return std::int32_t(bonds_[i].a);
-        }));
-        arrays.push_back(array("block_b", FieldType::i32, 1, [&](std::size_t i, std::size_t) {
-            return std::int32_t(bonds_[i].b);
-        }));
-        arrays.push_back(array("particle_a", FieldType::u64, 1, [&](std::size_t i, std::size_t) {
-            return std::uint64_t(bonds_[i].id_k);
-        }));
-        arrays.push_back(array("particle_b", FieldType::u64, 1, [&](std::size_t i, std::size_t) {
-            return std::uint64_t(bonds_[i].id_l);
-        }));
-        arrays.push_back(array("mode", FieldType::u8, 1, [&](std::size_t i, std::size_t) {
-            return std::uint8_t(state_[i].broken);
-        }));
-        arrays.push_back(array("connectivity", FieldType::i32, 1,
-                               [&](std::size_t, std::size_t) { return std::int32_t(0); }));
-        auto* conn = reinterpret_cast<std::int32_t*>(arrays.back().data.data());
-        std::iota(conn, conn + n, 0);
+        arrays.push_back(make_array<double>(
+            "time", n, 1, of([&](std::size_t i, std::size_t) { return state[i].break_time; })));
+        arrays.push_back(make_array<double>("position", n, 3, of([&](std::size_t i, std::size_t k) {
+                                                return state[i].break_position[int(k)];
+                                            })));
+        arrays.push_back(make_array<std::int32_t>(
+            "structure", n, 1,
+            of([&](std::size_t i, std::size_t) { return bonds_[i].structure; })));
+        arrays.push_back(make_array<std::int32_t>(
+            "block_a", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].a; })));
+        arrays.push_back(make_array<std::int32_t>(
+            "block_b", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].b; })));
+        arrays.push_back(make_array<std::uint64_t>(
+            "particle_a", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].id_k; })));
+        arrays.push_back(make_array<std::uint64_t>(
+            "particle_b", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].id_l; })));
+        arrays.push_back(make_array<std::uint8_t>("mode", n, 1, of([&](std::size_t i, std::size_t) {
+                                                      return static_cast<std::uint8_t>(
+                                                          state[i].broken);
+                                                  })));
+        arrays.push_back(make_array<std::int32_t>("connectivity", n, 1,
+                                                  [](std::size_t r, std::size_t) { return r; }));
         write_h5_arrays(sim.out_dir() / "bonds.h5", sim.time(), arrays);
         if (n == 0)
             return;
-        std::string x = "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n <Domain>\n"
-                        "  <Grid Name=\"broken_bonds\" GridType=\"Uniform\">\n";
-        const std::string N = std::to_string(n);
-        x += "   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" + N +
-             "\" NodesPerElement=\"1\">\n    <DataItem Dimensions=\"" + N +
-             "\" NumberType=\"Int\" Precision=\"4\" Format=\"HDF\">bonds.h5:/connectivity"
-             "</DataItem>\n   </Topology>\n   <Geometry GeometryType=\"XYZ\">\n    <DataItem "
-             "Dimensions=\"" +
-             N +
-             " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">bonds.h5:/position"
-             "</DataItem>\n   </Geometry>\n";
-        for (const auto& [name, type] : {std::pair{"time", "Float\" Precision=\"8"},
-                                         std::pair{"structure", "Int\" Precision=\"4"},
-                                         std::pair{"block_a", "Int\" Precision=\"4"},
-                                         std::pair{"block_b", "Int\" Precision=\"4"},
-                                         std::pair{"mode", "UChar\" Precision=\"1"}})
-            x += std::string("   <Attribute Name=\"") + name +
-                 "\" AttributeType=\"Scalar\" Center=\"Node\">\n    <DataItem Dimensions=\"" + N +
-                 "\" NumberType=\"" + type + "\" Format=\"HDF\">bonds.h5:/" + name +
-                 "</DataItem>\n   </Attribute>\n";
-        x += "  </Grid>\n </Domain>\n</Xdmf>\n";
-        write_file_atomic(sim.out_dir() / "bonds.xdmf", x);
+        XdmfPoints broken{"broken_bonds", "bonds.h5", n, std::nullopt, {}};
+        for (const char* name : {"time", "structure", "block_a", "block_b", "mode"})
+            for (const auto& a : arrays)
+                if (a.name == name)
+                    broken.attributes.emplace_back(a.name, a.type, a.comps);
+        write_file_atomic(sim.out_dir() / "bonds.xdmf", xdmf_points({broken}));
     }
 
     Simulation* sim_ = nullptr;
@@ -735,14 +729,15 @@ private:
     bool literal_ = false, to_foundation_ = false, first_logged_ = false;
     std::vector<char> bonded_; ///< per structure
     std::vector<Bond> bonds_;
-    std::vector<BondState> state_, work_; ///< committed; the sub-cycle's working copy
-    std::vector<BondForce> eval_;         ///< this half-step's force per bond
-    std::vector<Vec3d> mid_;
-    std::vector<double> limits_;
+    States states_own_;
+    Shared<States> states_{struct_res("bonds.state"), states_own_};
+    Evaluation eval_own_;
+    Shared<Evaluation> eval_{struct_res("bonds.wrench"), eval_own_};
+    Shared<const std::vector<Body>> bodies_; ///< struct:blocks.bodies
     std::vector<std::uint32_t> by_body_begin_;
     std::vector<std::int64_t> by_body_; ///< +(bond + 1) for end a, -(bond + 1) for end b
-    std::vector<Vec3d> force_, torque_;
-    DtLimit* limit_ = nullptr;
+    Shared<DtLimit> limit_;
+    const std::vector<BondState>& committed() const { return states_->committed; }
     CsvWriter csv_;
     std::size_t written_broken_ = 0;
     std::size_t logged_separated_ = 0; ///< separated interfaces the log has told

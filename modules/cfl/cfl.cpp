@@ -67,36 +67,43 @@ public:
                       .reads(field_res("accel"))
                       .reads(field_res("cv"))
                       .reads(field_res("kind"))
-                      .writes(global_res("dt_next"));
+                      .reads(field_res("id"))
+                      .reads(global_res("dt_initial"))
+                      .writes(global_res("dt_next"))
+                      .writes(struct_res("cfl.stats"));
         n.body = [this](NodeContext& c) { reduce(c); };
-        terms_ = {{"force", nullptr}, {"viscous_acoustic", nullptr}};
-        if (sim_)
-            for (const auto& [term, lim] : sim_->dt_limits()) {
-                n.reads(global_res("dt_limit." + term));
-                terms_.push_back({term, &lim});
+        id_ = d.store().id_field();
+        terms_ = {{"force", {}}, {"viscous_acoustic", {}}};
+        if (sim_) {
+            for (const auto& term : sim_->dt_limits()) {
+                n.reads(term.second.resource());
+                terms_.push_back(term);
             }
-        bound_.assign(terms_.size(), 0);
+            dt_next_ = sim_->global("dt_next");
+            dt_initial_ = sim_->global("dt_initial");
+        }
+        stats_->bound.assign(terms_.size(), 0);
     }
 
     void save_state(const Simulation&, StateWriter& w) const override {
-        w.put("min_dt", min_dt_);
-        w.put("bound", bound_);
+        w.put("min_dt", stats_->min_dt);
+        w.put("bound", stats_->bound);
     }
     void load_state(Simulation&, const StateReader& r) override {
-        r.get("min_dt", min_dt_);
+        r.get("min_dt", stats_->min_dt);
         std::vector<std::int64_t> bound;
         r.get("bound", bound);
-        r.expect_size("bound", bound, bound_.size());
-        bound_ = std::move(bound);
+        r.expect_size("bound", bound, stats_->bound.size());
+        stats_->bound = std::move(bound);
     }
 
     void report(const Simulation&, toml::table& m) override {
         toml::table by;
         for (std::size_t t = 0; t < terms_.size(); ++t)
-            by.insert(terms_[t].first, bound_[t]);
+            by.insert(terms_[t].first, stats_->bound[t]);
         m.insert("time_step",
                  toml::table{{"cfl", cfl_},
-                             {"min_dt", std::isfinite(min_dt_) ? min_dt_ : 0.0},
+                             {"min_dt", std::isfinite(stats_->min_dt) ? stats_->min_dt : 0.0},
                              {"limited_by", std::move(by)},
                              {"note", "half-steps in which each term gave the smallest dt"}});
     }
@@ -122,33 +129,37 @@ private:
                 return l;
             },
             Limit::min);
-        // Only id (never written during a step) is read here: position is being written by
-        // the integration node that runs alongside this one.
-        const auto& st = c.store();
+        // The limiting particle is named by its id (never written during a step): position is
+        // being written by the integration node that runs alongside this one.
+        const auto ids = c.read<ParticleId>(id_);
         std::size_t term = static_cast<std::size_t>(lim.term);
         double raw = lim.dt;
-        std::uint64_t id = lim.index < st.size() ? st.get<ParticleId>(st.id_field())[lim.index]
-                                                 : std::numeric_limits<std::uint64_t>::max();
-        for (std::size_t t = 2; t < terms_.size(); ++t)
-            if (terms_[t].second->dt < raw) {
-                raw = terms_[t].second->dt;
-                id = terms_[t].second->id;
+        std::uint64_t id =
+            lim.index < ids.size() ? ids[lim.index] : std::numeric_limits<std::uint64_t>::max();
+        for (std::size_t t = 2; t < terms_.size(); ++t) {
+            const DtLimit& l = c.read(terms_[t].second);
+            if (l.dt < raw) {
+                raw = l.dt;
+                id = l.id;
                 term = t;
             }
+        }
         if (!std::isfinite(raw))
             return; // nothing limits (no fluid): dt_next keeps the current step
-        ++bound_[term];
-        double& next = sim_->global("dt_next");
+        Stats& stats = c.write(stats_);
+        ++stats.bound[term];
+        double& next = c.write(dt_next_);
         const double dt = cfl_ * raw;
         next = dt_fixed_ > 0 ? dt_fixed_ : std::min(next, dt);
-        min_dt_ = std::min(min_dt_, dt);
-        if (dt < floor_ratio_ * sim_->global("dt_initial")) {
+        stats.min_dt = std::min(stats.min_dt, dt);
+        const double floor = floor_ratio_ * c.read(dt_initial_);
+        if (dt < floor) {
             static const char* kOwn[] = {"force term sqrt(h/|a|)",
                                          "viscous-acoustic term h/(c0 + max|mu|)"};
             throw ParticleError(
                 "unstable run: time step " + std::to_string(dt) + " s fell below the floor " +
-                    std::to_string(floor_ratio_ * sim_->global("dt_initial")) +
-                    " s at t = " + std::to_string(c.step().time) + " s, limited by the " +
+                    std::to_string(floor) + " s at t = " + std::to_string(c.step().time) +
+                    " s, limited by the " +
                     (term < 2 ? std::string(kOwn[term]) : "'" + terms_[term].first + "' term") +
                     " of particle id " + std::to_string(id),
                 id);
@@ -157,10 +168,17 @@ private:
 
     Simulation* sim_ = nullptr;
     double cfl_ = 0.2, floor_ratio_ = 1e-3, h_ = 1, c0_ = 1, g_ = 0, dt_fixed_ = 0;
-    double min_dt_ = kInf;
-    std::vector<std::pair<std::string, const DtLimit*>> terms_; ///< own two first
-    std::vector<std::int64_t> bound_;                           ///< per term
-    FieldId accel_ = 0, cv_ = 0, kind_ = 0;
+    /// What run.json reports (struct:cfl.stats, written by cfl.reduce): the smallest step and
+    /// the half-steps in which each term bound.
+    struct Stats {
+        double min_dt = kInf;
+        std::vector<std::int64_t> bound; ///< per term
+    };
+    Stats stats_own_;
+    Shared<Stats> stats_{struct_res("cfl.stats"), stats_own_};
+    std::vector<std::pair<std::string, Shared<const DtLimit>>> terms_; ///< own two first
+    Shared<double> dt_next_, dt_initial_;
+    FieldId accel_ = 0, cv_ = 0, kind_ = 0, id_ = 0;
 };
 
 } // namespace

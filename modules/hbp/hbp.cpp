@@ -125,7 +125,7 @@ public:
         consts_ = HbpConst(mass_, h_, kernel_);
         // The implicit solve takes the viscous term out of the time-step limit.
         if (!implicit_)
-            limit_ = &sim.add_dt_limit("viscous");
+            limit_ = sim.add_dt_limit("viscous");
         // For the blocks' fluid force (the reaction of the viscous term on block and wall
         // particles): the Morris term's regularisation, whether walls are no-slip, and whether
         // the fluid's velocity in it is the implicit solve's (field viscous_velocity).
@@ -157,10 +157,11 @@ public:
                        .reads(field_res("rho"))
                        .writes(field_res("viscosity"))
                        .writes(field_res("shear_rate"));
+        sr.writes(struct_res("hbp.counters"));
         if (implicit_)
             sr.writes(struct_res("hbp.viscous_system"));
         else
-            sr.writes(global_res("dt_limit.viscous"));
+            sr.writes(global_res("dt_limit.viscous")).reads(field_res("id"));
         // Only a pressure-dependent yield stress waits for the EOS.
         if (r_.pressure_dependent())
             sr.reads(field_res("pressure"));
@@ -254,14 +255,14 @@ public:
     template <class IO, class Self> static void carried(IO io, Self& m) {
         if (!m.active_)
             return;
-        io("stress", m.stress_);
-        io("fluid_evals", m.fluid_evals_);
-        io("capped_evals", m.capped_evals_);
-        io("capped_steps", m.capped_steps_);
-        io("max_eta", m.max_eta_);
+        io("stress", *m.stress_);
+        io("fluid_evals", m.counters_->fluid_evals);
+        io("capped_evals", m.counters_->capped_evals);
+        io("capped_steps", m.counters_->capped_steps);
+        io("max_eta", m.counters_->max_eta);
         if (m.implicit_) {
-            io("solver_total", m.solver_total_);
-            io("solver_interval", m.solver_interval_);
+            io("solver_total", m.solver_->total);
+            io("solver_interval", m.solver_->interval);
         }
     }
     void save_state(const Simulation&, StateWriter& w) const override {
@@ -277,7 +278,7 @@ public:
                       {"n", r_.n},
                       {"form", form_ == Form::morris ? "morris" : "stress"},
                       {"basal", basal_name(basal_)},
-                      {"max_viscosity", max_eta_}};
+                      {"max_viscosity", counters_->max_eta}};
         if (r_.model == Rheology::Model::hbp)
             t.insert("m", r_.m);
         if (r_.model != Rheology::Model::newtonian) {
@@ -289,32 +290,34 @@ public:
             t.insert("mu_base", mu_base_);
         t.insert("viscous", implicit_ ? "implicit" : "explicit");
         if (implicit_) {
-            const SolverStats& st = solver_total_;
-            t.insert("viscous_solver",
-                     toml::table{{"method", "Jacobi-preconditioned conjugate gradient"},
-                                 {"tolerance", tolerance_},
-                                 {"max_iterations", max_iterations_},
-                                 {"solves", st.solves},
-                                 {"iterations", st.iterations},
-                                 {"mean_iterations", st.mean()},
-                                 {"max_iterations_used", st.max_iterations},
-                                 {"max_residual", st.max_residual},
-                                 {"last_iterations", st.last_iterations},
-                                 {"last_residual", st.last_residual},
-                                 {"neighbours_per_row",
-                                  sys_.rows() ? double(sys_.filled()) / double(sys_.rows()) : 0.0},
-                                 {"series", "viscous_solver.csv"}});
+            const SolverStats& st = solver_->total;
+            t.insert(
+                "viscous_solver",
+                toml::table{{"method", "Jacobi-preconditioned conjugate gradient"},
+                            {"tolerance", tolerance_},
+                            {"max_iterations", max_iterations_},
+                            {"solves", st.solves},
+                            {"iterations", st.iterations},
+                            {"mean_iterations", st.mean()},
+                            {"max_iterations_used", st.max_iterations},
+                            {"max_residual", st.max_residual},
+                            {"last_iterations", st.last_iterations},
+                            {"last_residual", st.last_residual},
+                            {"neighbours_per_row",
+                             sys_->rows() ? double(sys_->filled()) / double(sys_->rows()) : 0.0},
+                            {"series", "viscous_solver.csv"}});
         }
         if (std::isfinite(r_.eta_max)) {
             t.insert("eta_max", r_.eta_max);
-            t.insert(
-                "eta_max_bound",
-                toml::table{{"evaluations", capped_evals_},
-                            {"fraction",
-                             fluid_evals_ > 0 ? double(capped_evals_) / double(fluid_evals_) : 0.0},
-                            {"half_steps", capped_steps_},
-                            {"note", "particle evaluations (and half-steps with at least "
-                                     "one) where the cap eta_max bound"}});
+            const Counters& n = *counters_;
+            t.insert("eta_max_bound",
+                     toml::table{{"evaluations", n.capped_evals},
+                                 {"fraction", n.fluid_evals > 0
+                                                  ? double(n.capped_evals) / double(n.fluid_evals)
+                                                  : 0.0},
+                                 {"half_steps", n.capped_steps},
+                                 {"note", "particle evaluations (and half-steps with at least "
+                                          "one) where the cap eta_max bound"}});
         }
         m.insert("rheology", std::move(t));
     }
@@ -459,8 +462,14 @@ private:
     /// after it the rows' coefficients and the statistics (strain_rate_end).
     std::unique_ptr<PairPass> strain_rate(NodeContext& c) {
         const std::size_t n = c.size();
-        if (form_ == Form::stress && stress_.size() < n)
-            stress_.resize(n); // grows only when the particle count grows (never in a run)
+        std::span<Sym6> stress;
+        if (form_ == Form::stress) {
+            std::vector<Sym6>& all = c.write(stress_);
+            if (all.size() < n)
+                all.resize(n); // grows only when the particle count grows (never in a run)
+            stress = std::span<Sym6>(all.data(), n);
+        }
+        ViscousSystem* sys = implicit_ ? &c.write(sys_) : nullptr;
         const auto kind = c.read<std::uint8_t>(kind_);
         const auto vel = c.read<Vec3f>(velocity_);
         const auto rho_in = c.read<float>(rho_);
@@ -473,30 +482,31 @@ private:
                 r_.pressure_dependent() ? c.read<float>(pressure_) : std::span<const float>{},
                 c.write<float>(viscosity_),
                 c.write<float>(shear_rate_),
-                form_ == Form::stress ? std::span<Sym6>(stress_.data(), n) : std::span<Sym6>{},
+                stress,
                 static_cast<float>(kernel_.support() * kernel_.support()),
-                &sys_,
+                sys,
                 neighbours(kind, vel, rho_in),
                 wall_kinds()};
         };
         if (implicit_) {
-            start_rows(kind);
+            start_rows(*sys, kind);
             const auto k = make(std::true_type{});
-            return make_pass(k, [this, &c, k] {
-                if (sys_.overflow) {
+            return make_pass(k, [this, &c, k, sys] {
+                ViscousSystem& s = *sys;
+                if (s.overflow) {
                     // The rows did not fit: room for them and 1/8 more (the neighbour count
                     // grows with compression), then build again, alone (its results are the
                     // same bits as in a shared search). The old arrays go first, so the peak
                     // is the new size alone.
-                    const std::uint64_t need = sys_.entries() + sys_.entries() / 8;
-                    std::vector<std::uint32_t>().swap(sys_.col);
-                    std::vector<float>().swap(sys_.coef);
-                    sys_.col.resize(need);
-                    sys_.coef.resize(need);
-                    sys_.begin_build();
-                    gather_batched(sim_->cells(), k);
+                    const std::uint64_t need = s.entries() + s.entries() / 8;
+                    std::vector<std::uint32_t>().swap(s.col);
+                    std::vector<float>().swap(s.coef);
+                    s.col.resize(need);
+                    s.coef.resize(need);
+                    s.begin_build();
+                    gather_batched(c.read(sim_->cell_list()), k);
                 }
-                finish_rows(c.read<float>(viscosity_), c.read<float>(rho_));
+                finish_rows(s, c.read<float>(viscosity_), c.read<float>(rho_));
                 strain_rate_end(c);
             });
         }
@@ -532,15 +542,16 @@ private:
             },
             Stats::join);
         if (limit_) {
-            limit_->dt =
-                s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
-            limit_->id = s.index < n ? std::as_const(c.store()).get<ParticleId>(id_)[s.index]
-                                     : std::numeric_limits<std::uint64_t>::max();
+            DtLimit& l = c.write(limit_);
+            l.dt = s.nu > 0 ? 0.125 * h_ * h_ / s.nu : std::numeric_limits<double>::infinity();
+            l.id = s.index < n ? c.read<ParticleId>(id_)[s.index]
+                               : std::numeric_limits<std::uint64_t>::max();
         }
-        fluid_evals_ += s.fluid;
-        capped_evals_ += s.capped;
-        capped_steps_ += s.capped > 0;
-        max_eta_ = std::max(max_eta_, s.eta);
+        Counters& count = c.write(counters_);
+        count.fluid_evals += s.fluid;
+        count.capped_evals += s.capped;
+        count.capped_steps += s.capped > 0;
+        count.max_eta = std::max(count.max_eta, s.eta);
     }
 
     /// hbp.forces on the batched driver (force_batch): the viscous acceleration of fluid
@@ -618,24 +629,24 @@ private:
         nb.p = pres.data();
         static_assert(sizeof(Sym6) == 6 * sizeof(float));
         const std::span<const Sym6> stress =
-            form_ == Form::stress ? std::span<const Sym6>(stress_.data(), c.size())
+            form_ == Form::stress ? std::span<const Sym6>(c.read(stress_).data(), c.size())
                                   : std::span<const Sym6>{};
+        const CellList& cells = c.read(sim_->cell_list());
         nb.stress = stress.empty() ? nullptr : stress.front().c;
         if (form_ == Form::morris)
-            gather_batched(sim_->cells(), ForceKernel<Form::morris>{*this, kind, vel, rho, pres,
-                                                                    eta, stress, accel, support2,
-                                                                    nb, wall_kinds()});
+            gather_batched(cells,
+                           ForceKernel<Form::morris>{*this, kind, vel, rho, pres, eta, stress,
+                                                     accel, support2, nb, wall_kinds()});
         else
-            gather_batched(sim_->cells(), ForceKernel<Form::stress>{*this, kind, vel, rho, pres,
-                                                                    eta, stress, accel, support2,
-                                                                    nb, wall_kinds()});
+            gather_batched(cells,
+                           ForceKernel<Form::stress>{*this, kind, vel, rho, pres, eta, stress,
+                                                     accel, support2, nb, wall_kinds()});
     }
 
     // --- implicit viscosity -------------------------------------------------------------------
 
     /// Numbers the fluid particles and sizes the rows for this half-step's build.
-    void start_rows(std::span<const std::uint8_t> kind) {
-        ViscousSystem& s = sys_;
+    void start_rows(ViscousSystem& s, std::span<const std::uint8_t> kind) {
         const std::size_t n = kind.size();
         s.compact.assign(n, ViscousSystem::kNone);
         s.particle.clear();
@@ -663,8 +674,8 @@ private:
 
     /// The rows' coefficients k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) and the diagonal sums,
     /// once every viscosity of the half-step is known.
-    void finish_rows(std::span<const float> eta, std::span<const float> rho) {
-        ViscousSystem& s = sys_;
+    static void finish_rows(ViscousSystem& s, std::span<const float> eta,
+                            std::span<const float> rho) {
         viscous_detail::pfor(s.rows(), [&](std::size_t a) {
             const Index i = s.particle[a];
             const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
@@ -705,7 +716,7 @@ private:
         auto accel = c.write<Vec3f>(accel_);
         auto vvel = c.write<Vec3f>(viscous_velocity_);
         auto vacc = c.write<Vec3f>(viscous_accel_);
-        const ViscousSystem& s = sys_;
+        const ViscousSystem& s = c.read(sys_);
         const std::size_t n = s.rows();
         rhs_.resize(n);
         x_.resize(n);
@@ -716,8 +727,9 @@ private:
             x_[a] = rhs_[a] + cdt * vacc[i].cast<double>();
         });
         const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_, work_);
-        solver_total_.add(r);
-        solver_interval_.add(r);
+        Solver& stats = c.write(solver_);
+        stats.total.add(r);
+        stats.interval.add(r);
         if (!r.converged) {
             std::ostringstream o;
             o << "step " << c.step().step << " (t = " << c.step().time << " s, "
@@ -744,20 +756,28 @@ private:
                 CsvWriter(sim.out_dir() / "viscous_solver.csv",
                           {"time_s", "solves", "mean_iterations", "max_iterations", "max_residual"},
                           9, sim.resumed_at());
-        const SolverStats& s = solver_interval_;
+        SolverStats& s = solver_->interval;
         csv_.row(
             {sim.time(), double(s.solves), s.mean(), double(s.max_iterations), s.max_residual});
-        solver_interval_ = {};
+        s = {};
     }
 
     bool implicit_ = false;
     double tolerance_ = 1e-6;
     int max_iterations_ = 500;
     double dp_ = 1;
-    ViscousSystem sys_;
+    // What the nodes share, each reached through its handle (struct:hbp.*). rhs_, x_ and
+    // work_ are hbp.viscous_solve's own scratch.
+    ViscousSystem sys_own_;
+    Shared<ViscousSystem> sys_{struct_res("hbp.viscous_system"), sys_own_};
     std::vector<Vec3d> rhs_, x_;
     SolverWork work_;
-    SolverStats solver_total_, solver_interval_;
+    /// Solves over the run and since the last sample (viscous_solver.csv).
+    struct Solver {
+        SolverStats total, interval;
+    };
+    Solver solver_own_;
+    Shared<Solver> solver_{struct_res("hbp.solver_stats"), solver_own_};
     CsvWriter csv_;
     FieldId viscous_velocity_ = 0, viscous_accel_ = 0, velocity_n_ = 0;
 
@@ -770,12 +790,18 @@ private:
     WendlandC2 kernel_;
     HbpConst consts_;
     Simulation* sim_ = nullptr;
-    DtLimit* limit_ = nullptr;
-    std::vector<Sym6> stress_;
+    Shared<DtLimit> limit_;        ///< explicit viscosity only
+    std::vector<Sym6> stress_own_; ///< the stress form's stresses, of hbp.strain_rate
+    Shared<std::vector<Sym6>> stress_{struct_res("hbp.stress"), stress_own_};
     FieldId viscosity_ = 0, shear_rate_ = 0, velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0,
             kind_ = 0, id_ = 0;
-    std::int64_t fluid_evals_ = 0, capped_evals_ = 0, capped_steps_ = 0;
-    double max_eta_ = 0;
+    /// What run.json reports of the viscosity (hbp.strain_rate counts it).
+    struct Counters {
+        std::int64_t fluid_evals = 0, capped_evals = 0, capped_steps = 0;
+        double max_eta = 0;
+    };
+    Counters counters_own_;
+    Shared<Counters> counters_{struct_res("hbp.counters"), counters_own_};
 };
 
 } // namespace

@@ -157,9 +157,9 @@ public:
             if (p.type == "force") {
                 // The fluid force of the latest half-step on the structure's blocks.
                 Vec3d f = Vec3d::Zero();
-                for (const auto& b : blocks_->bodies)
-                    if (b.structure == p.structure_index)
-                        f += b.F_fluid;
+                for (std::size_t b = 0; b < blocks_->bodies.size(); ++b)
+                    if (blocks_->bodies[b].structure == p.structure_index)
+                        f += blocks_->wrench[b].F_fluid;
                 for (int c = 0; c < 3; ++c)
                     row.push_back(f[c]);
                 p.max_value = std::max(p.max_value, f.norm());

@@ -94,8 +94,11 @@ public:
             .reads(field_res("position"))
             .reads(field_res("rho"))
             .reads(field_res("velocity"))
+            .reads(field_res("id"))
             .writes(field_res("kind"))
+            .writes(struct_res("symplectic.excluded"))
             .body = [this](NodeContext& c) { exclude(c); };
+        id_ = d.store().id_field();
     }
 
 private:
@@ -156,8 +159,7 @@ private:
         auto rho = c.read<float>(rho_);
         auto vel = c.read<Vec3f>(vel_);
         auto kind = c.write<std::uint8_t>(kind_);
-        // id is never written during a step (engine-owned, set at creation).
-        const auto id = std::as_const(c.store()).get<ParticleId>(c.store().id_field());
+        const auto id = c.read<ParticleId>(id_);
         const Domain& dom = sim_->domain();
         const StepInfo& step = c.step();
         // The excluded ones in index order (the join keeps the left range first), so the list
@@ -193,7 +195,8 @@ private:
             });
         if (found.empty())
             return;
-        if (excluded_.empty()) {
+        std::vector<Exclusion>& excluded = c.write(excluded_);
+        if (excluded.empty()) {
             const Exclusion& e = found.front();
             log::warn("step {}, t = {:.6g} s: fluid particle id {} at ({:.6g}, {:.6g}, {:.6g}) "
                       "excluded: {} (density {:.6g}, speed {:.4g} m/s); excluded.h5 lists every "
@@ -201,37 +204,37 @@ private:
                       e.step, e.time, e.id, e.x[0], e.x[1], e.x[2], why_name(e.why), e.rho,
                       e.v.norm());
         }
-        excluded_.insert(excluded_.end(), found.begin(), found.end());
+        excluded.insert(excluded.end(), found.begin(), found.end());
     }
 
     /// excluded.h5: one row per excluded particle (id, kind, reason 1 density low, 2 density
     /// high, 3 left the domain, 4 non-finite; time and step; position, velocity, density).
     void write_excluded(const Simulation& sim) {
-        if (!sim.writes_output() || excluded_.size() == written_)
+        const std::vector<Exclusion>& excluded = *excluded_;
+        if (!sim.writes_output() || excluded.size() == written_)
             return;
-        const std::size_t n = excluded_.size();
-        std::vector<SnapshotArray> arrays;
-        auto column = [&](const char* name, FieldType type, std::size_t comps, auto value) {
-            using T = decltype(value(excluded_[0], 0));
-            SnapshotArray a{name, type, n, comps, std::vector<std::byte>(n * comps * sizeof(T))};
-            auto* p = reinterpret_cast<T*>(a.data.data());
-            for (std::size_t r = 0; r < n; ++r)
-                for (std::size_t k = 0; k < comps; ++k)
-                    p[r * comps + k] = value(excluded_[r], int(k));
-            arrays.push_back(std::move(a));
+        const std::size_t n = excluded.size();
+        auto column = [&](auto value) {
+            return [&, value](std::size_t r, std::size_t k) { return value(excluded[r], int(k)); };
         };
-        column("id", FieldType::u64, 1,
-               [](const Exclusion& e, int) { return std::uint64_t(e.id); });
-        column("kind", FieldType::u8, 1, [](const Exclusion& e, int) { return e.kind; });
-        column("reason", FieldType::u8, 1,
-               [](const Exclusion& e, int) { return static_cast<std::uint8_t>(e.why); });
-        column("time", FieldType::f64, 1, [](const Exclusion& e, int) { return e.time; });
-        column("step", FieldType::u64, 1,
-               [](const Exclusion& e, int) { return std::uint64_t(e.step); });
-        column("position", FieldType::f64, 3, [](const Exclusion& e, int k) { return e.x[k]; });
-        column("velocity", FieldType::f64, 3,
-               [](const Exclusion& e, int k) { return double(e.v[k]); });
-        column("density", FieldType::f32, 1, [](const Exclusion& e, int) { return e.rho; });
+        const std::vector<SnapshotArray> arrays{
+            make_array<std::uint64_t>("id", n, 1,
+                                      column([](const Exclusion& e, int) { return e.id; })),
+            make_array<std::uint8_t>("kind", n, 1,
+                                     column([](const Exclusion& e, int) { return e.kind; })),
+            make_array<std::uint8_t>("reason", n, 1, column([](const Exclusion& e, int) {
+                                         return static_cast<std::uint8_t>(e.why);
+                                     })),
+            make_array<double>("time", n, 1,
+                               column([](const Exclusion& e, int) { return e.time; })),
+            make_array<std::uint64_t>("step", n, 1,
+                                      column([](const Exclusion& e, int) { return e.step; })),
+            make_array<double>("position", n, 3,
+                               column([](const Exclusion& e, int k) { return e.x[k]; })),
+            make_array<double>("velocity", n, 3,
+                               column([](const Exclusion& e, int k) { return e.v[k]; })),
+            make_array<float>("density", n, 1,
+                              column([](const Exclusion& e, int) { return e.rho; }))};
         write_h5_arrays(sim.out_dir() / "excluded.h5", sim.time(), arrays);
         written_ = n;
     }
@@ -244,29 +247,32 @@ public:
         toml::table by;
         for (Why w : {Why::density_low, Why::density_high, Why::left_domain, Why::non_finite}) {
             std::int64_t k = 0;
-            for (const auto& e : excluded_)
+            for (const auto& e : *excluded_)
                 k += e.why == w;
             by.insert(why_name(w), k);
         }
-        m.insert("excluded", toml::table{{"count", std::int64_t(excluded_.size())},
+        m.insert("excluded", toml::table{{"count", std::int64_t(excluded_->size())},
                                          {"by_reason", std::move(by)}});
     }
 
     void save_state(const Simulation&, StateWriter& w) const override {
-        w.put("excluded", excluded_);
+        w.put("excluded", *excluded_);
         w.put("written", written_);
     }
     void load_state(Simulation&, const StateReader& r) override {
-        r.get("excluded", excluded_);
+        r.get("excluded", *excluded_);
         r.get("written", written_);
     }
 
 private:
     Simulation* sim_ = nullptr;
     float rho_min_ = 0, rho_max_ = 0;
-    std::vector<Exclusion> excluded_;
-    std::size_t written_ = 0; ///< rows of excluded_ in excluded.h5
-    FieldId vel_ = 0, rho_ = 0, accel_ = 0, drho_ = 0, vel_n_ = 0, rho_n_ = 0, pos_ = 0, kind_ = 0;
+    /// Every particle excluded so far (symplectic.exclude appends; excluded.h5, run.json).
+    std::vector<Exclusion> excluded_own_;
+    Shared<std::vector<Exclusion>> excluded_{struct_res("symplectic.excluded"), excluded_own_};
+    std::size_t written_ = 0; ///< rows of the list in excluded.h5
+    FieldId vel_ = 0, rho_ = 0, accel_ = 0, drho_ = 0, vel_n_ = 0, rho_n_ = 0, pos_ = 0, kind_ = 0,
+            id_ = 0;
 };
 
 } // namespace

@@ -21,13 +21,15 @@ public:
     }
     void declare(sabo::Declarations& d) override {
         vel_ = d.field("velocity", {.type = sabo::FieldType::vec3f, .state = true, .output = true});
+        id_field_ = d.store().id_field();
         d.node("inject", sabo::stage::kPost, sabo::phase_bit(sabo::Phase::corrector))
             .writes(sabo::field_res("velocity"))
+            .reads(sabo::field_res("id"))
             .body = [this](sabo::NodeContext& c) {
             if (c.step().step != step_)
                 return;
             auto v = c.write<sabo::Vec3f>(vel_);
-            const auto ids = std::as_const(c.store()).get<sabo::ParticleId>(c.store().id_field());
+            const auto ids = c.read<sabo::ParticleId>(id_field_);
             for (std::size_t i = 0; i < v.size(); ++i)
                 if (ids[i] == id_)
                     v[i][2] = std::numeric_limits<float>::quiet_NaN();
@@ -35,7 +37,7 @@ public:
     }
 
 private:
-    sabo::FieldId vel_ = 0;
+    sabo::FieldId vel_ = 0, id_field_ = 0;
     std::int64_t step_ = 0;
     std::uint64_t id_ = 0;
 };

@@ -1,5 +1,7 @@
 // DAG derivation on hand-built node specs, and the StepGraph / staged executors.
+#include "error_of.hpp"
 #include "graph/program.hpp"
+#include "module/module.hpp"
 
 #include <doctest/doctest.h>
 #include <tbb/task_arena.h>
@@ -213,4 +215,63 @@ TEST_CASE("accumulation buffers are summed in order; graph and staged agree") {
     CHECK(via_graph == via_staged);
     for (int i : {0, 1, 999})
         CHECK(via_graph[i] == ((0.1 * i + 0.2 * i) + 0.30000000000000004 * i));
+}
+
+TEST_CASE(
+    "Declarations: a node's reference outlives later nodes; a name declared twice is an error") {
+    ParticleStore store;
+    Declarations d(store);
+    d.set_module("m");
+    NodeSpec& first = d.node("a", stage::kForces);
+    for (int k = 0; k < 100; ++k) // enough to move a vector's storage several times
+        d.node(std::to_string(k), stage::kForces);
+    first.reads("field:rho"); // still the node "m.a" (a vector's reference would dangle here)
+    CHECK(d.nodes().front().name == "m.a");
+    CHECK(d.nodes().front().access.size() == 1);
+    CHECK(test::error_of([&] { d.node("a", stage::kPost); }) ==
+          "module 'm' declares the node 'm.a' twice");
+}
+
+TEST_CASE("the checked build holds a node to its declarations; other builds do not check") {
+    ParticleStore store;
+    FieldId f = store.declare("f", {.type = FieldType::f64}, "test");
+    store.declare("g", {.type = FieldType::f64}, "test");
+    store.add(Kind::fluid, Vec3d::Zero());
+    double value = 0;
+    const Shared<double> handle(global_res("x"), value);
+    const Shared<double> other(global_res("y"), value);
+    auto run = [&](std::function<void(NodeContext&)> body) {
+        std::vector<NodeSpec> s{spec("t.node", 30)};
+        s.back().reads("field:f").reads("field:g").writes("global:x");
+        s.back().body = std::move(body);
+        PhaseProgram prog(derive_dag(s, Phase::predictor), s, store, nullptr);
+        StepInfo info;
+        return test::error_of([&] {
+            const checked::StepScope running;
+            StagedExecutor(prog).run(info);
+        });
+    };
+    // Declared: no error in any build.
+    CHECK(run([&](NodeContext& c) { c.write(handle) = c.read<double>(f)[0]; }).empty());
+    const std::string write_field = run([&](NodeContext& c) { c.write<double>(f); });
+    const std::string read_global = run([&](NodeContext& c) { (void)c.read(other); });
+    const std::string around = run([&](NodeContext&) { (void)store.get<double>(f); });
+    const std::string handle_around = run([&](NodeContext&) { *handle = 1; });
+    if (checked::kEnabled) {
+        CHECK(write_field == "node 't.node' writes field 'f' without declaring it");
+        CHECK(read_global == "node 't.node' reads 'global:y' without declaring it");
+        CHECK(around.rfind("node 't.node': field 'f' accessed directly during a step", 0) == 0);
+        CHECK(handle_around.rfind("node 't.node': 'global:x' accessed directly during a step", 0) ==
+              0);
+    } else {
+        CHECK(write_field.empty());
+        CHECK(read_global.empty());
+        CHECK(around.empty());
+        CHECK(handle_around.empty());
+    }
+    // Outside a step the store and the handles are open (set-up, sample, report).
+    CHECK(test::error_of([&] {
+              (void)store.get<double>(f);
+              *handle = 2;
+          }).empty());
 }

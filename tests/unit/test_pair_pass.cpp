@@ -184,6 +184,7 @@ std::vector<std::string> names_of(const std::vector<NodeSpec>& specs) {
 
 TEST_CASE("the engine fuses pair nodes only where the step means the same") {
     CellList cl;
+    const Shared<const CellList> cells(struct_res("cell_list"), cl);
     using V = std::vector<std::string>;
     auto base = [] {
         std::vector<NodeSpec> s;
@@ -198,7 +199,7 @@ TEST_CASE("the engine fuses pair nodes only where the step means the same") {
 
     SUBCASE("side by side: one node where the first in sequential order stood") {
         auto s = base();
-        const auto fused = prepare_pair_nodes(s, cl, true);
+        const auto fused = prepare_pair_nodes(s, cells, true);
         CHECK(fused == V{"b.rates+a.forces"});
         CHECK(names_of(s) == V{"cells.bin", "b.rates+a.forces"});
         CHECK(s[1].stage == stage::kRates);
@@ -207,34 +208,34 @@ TEST_CASE("the engine fuses pair nodes only where the step means the same") {
     }
     SUBCASE("not fused: every pair node gets a body of its own") {
         auto s = base();
-        CHECK(prepare_pair_nodes(s, cl, false).empty());
+        CHECK(prepare_pair_nodes(s, cells, false).empty());
         CHECK(names_of(s) == V{"cells.bin", "a.forces", "b.rates"});
         CHECK((s[1].body && s[2].body));
     }
     SUBCASE("one reads what the other writes") {
         auto s = base();
         s[1].reads("field:eta");
-        CHECK(prepare_pair_nodes(s, cl, true).empty());
+        CHECK(prepare_pair_nodes(s, cells, true).empty());
         CHECK(s.size() == 3);
     }
     SUBCASE("both accumulate the same field") {
         auto s = base();
         s[2].accumulates("field:accel");
-        CHECK(prepare_pair_nodes(s, cl, true).empty());
+        CHECK(prepare_pair_nodes(s, cells, true).empty());
     }
     SUBCASE("a node between them writes what the later one reads") {
         auto s = base();
         s.push_back(plain_node("c.eos", stage::kEos + 15));
         s.back().reads("field:rho").writes("field:pressure");
         s[1].reads("field:pressure");
-        CHECK(prepare_pair_nodes(s, cl, true).empty());
+        CHECK(prepare_pair_nodes(s, cells, true).empty());
         CHECK(names_of(s) == V{"cells.bin", "a.forces", "b.rates", "c.eos"});
     }
     SUBCASE("a node between them that conflicts only with the earlier one") {
         auto s = base();
         s.push_back(plain_node("c.use", stage::kRates + 5));
         s.back().reads("field:eta").writes("field:other");
-        CHECK(prepare_pair_nodes(s, cl, true) == V{"b.rates+a.forces"});
+        CHECK(prepare_pair_nodes(s, cells, true) == V{"b.rates+a.forces"});
     }
     SUBCASE("a conflicting node between them in another phase only") {
         auto s = base();
@@ -243,14 +244,14 @@ TEST_CASE("the engine fuses pair nodes only where the step means the same") {
         s.back().writes("field:pressure");
         s[1].reads("field:pressure");
         s[1].phases = s[2].phases = phase_bit(Phase::predictor);
-        CHECK(prepare_pair_nodes(s, cl, true) == V{"b.rates+a.forces"});
+        CHECK(prepare_pair_nodes(s, cells, true) == V{"b.rates+a.forces"});
     }
     SUBCASE("different phases or cut-offs") {
         auto s = base();
         s[1].phases = phase_bit(Phase::corrector);
-        CHECK(prepare_pair_nodes(s, cl, true).empty());
+        CHECK(prepare_pair_nodes(s, cells, true).empty());
         auto t = base();
         t[1].pair_radius2 = 2.0f;
-        CHECK(prepare_pair_nodes(t, cl, true).empty());
+        CHECK(prepare_pair_nodes(t, cells, true).empty());
     }
 }
