@@ -1,1 +1,1 @@
-sabo_module(NAME probes SOURCES probes.cpp)
+sabo_module(NAME probes SOURCES probes.cpp gauges.cpp)

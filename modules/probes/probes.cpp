@@ -1,12 +1,16 @@
-// Gauges declared in the case ([[probe]]), sampled between steps into probes.csv:
-// height (free-surface elevation over a point), pressure and velocity (kernel-interpolated at a
-// point), front (farthest fluid particle near the floor along an axis), profile (mean fluid
-// velocity component in bins along an axis, e.g. across a channel), force (the fluid's force on
-// a structure of the blocks module, read from its shared BlockSystem).
+// Gauges declared in the case ([[probe]]), sampled between steps into probes.csv: height (the
+// water level over a point, where the fluid fraction falls to 0.5), top (the highest fluid
+// particle over it), pressure and velocity (kernel-interpolated at a point), front (farthest
+// fluid particle near the floor along an axis), profile (mean fluid velocity component in bins
+// along an axis, e.g. across a channel), force (the fluid's force on a structure of the blocks
+// module, read from its shared BlockSystem). The measurements are in gauges.hpp.
 #include "blocks/block_system.hpp"
 #include "module/registry.hpp"
 #include "neighbor/kernel.hpp"
+#include "probes/gauges.hpp"
 #include "runtime/simulation.hpp"
+
+#include <tbb/parallel_for.h>
 
 #include <cstdio>
 #include <map>
@@ -33,7 +37,8 @@ public:
     /// Reads the sph module's parameters (dp, h, ...) in configure().
     std::vector<std::string> dependencies() const override { return {"sph"}; }
     std::string description() const override {
-        return "gauges: height, pressure, velocity at points; surge front; velocity profile";
+        return "gauges: water level (height) and highest particle (top) over a point, pressure, "
+               "velocity at points; surge front; velocity profile; force on a structure";
     }
 
     void configure(Simulation& sim, Section root) override {
@@ -43,8 +48,8 @@ public:
         for (auto& s : root.tables("probe")) {
             Probe p;
             p.name = s.string("name");
-            p.type =
-                s.choice("type", {"height", "pressure", "velocity", "front", "profile", "force"});
+            p.type = s.choice(
+                "type", {"height", "top", "pressure", "velocity", "front", "profile", "force"});
             if (p.type == "profile") {
                 p.axis = s.choice("axis", {"x", "y", "z"}, "z")[0] - 'x';
                 p.component = s.choice("component", {"x", "y", "z"}, "x")[0] - 'x';
@@ -63,9 +68,15 @@ public:
                 p.contact = s.number("contact", Range::gt(0).because("m"), 2 * dp_);
             } else {
                 p.at = s.vec3("position");
-                // A height probe reads the surface over (x, y): its z does not matter.
+                // Height and top probes read the vertical through (x, y); a height probe's z is
+                // the base its scan starts from, which may lie below the domain (under terrain).
+                const bool line = p.type == "height" || p.type == "top";
                 const Domain& d = sim.domain();
-                for (int a = 0; a < (p.type == "height" ? 2 : 3); ++a)
+                if (line && d.periodic[2])
+                    s.fail("type", "'" + p.type +
+                                       "' reads a vertical line, which needs a closed z axis "
+                                       "(domain.periodic)");
+                for (int a = 0; a < (line ? 2 : 3); ++a)
                     if (!d.periodic[a] && !(p.at[a] >= d.lo[a] && p.at[a] <= d.hi[a]))
                         s.fail("position",
                                std::string("lies outside the domain along ") + "xyz"[a]);
@@ -90,6 +101,13 @@ public:
                         "', which is no [[structure]] (force probes need the blocks module)");
                 blocks_ = &sys;
             }
+        for (const auto& p : probes_)
+            needs_cells_ |= p.type != "force";
+        // The gauges look one cell around a point or line for particles within 2h of it.
+        if (needs_cells_ && sim.grid().radius() < kernel_.support())
+            throw Error("probes: the cell list's radius " + std::to_string(sim.grid().radius()) +
+                        " m is below the kernel's support " + std::to_string(kernel_.support()) +
+                        " m (the sph module sets it)");
     }
 
     void sample(Simulation& sim) override {
@@ -100,6 +118,8 @@ public:
             for (const auto& p : probes_) {
                 if (p.type == "height")
                     cols.push_back(p.name + "_height_m");
+                if (p.type == "top")
+                    cols.push_back(p.name + "_top_m");
                 if (p.type == "pressure")
                     cols.push_back(p.name + "_pressure_Pa");
                 if (p.type == "front")
@@ -122,97 +142,44 @@ public:
             csv_ = CsvWriter(sim.out_dir() / "probes.csv", cols, 9, sim.resumed_at());
         }
         const auto& st = sim.store();
-        const auto pos = st.positions();
-        const auto kind = st.kinds();
-        const auto rho = st.get<float>(st.id("rho"));
-        const auto pr = st.get<float>(st.id("pressure"));
-        const auto vel = st.get<Vec3f>(st.id("velocity"));
-        const double r2max = kernel_.support() * kernel_.support();
+        if (needs_cells_) {
+            // Between steps the engine's cell list is not the particles' list: the corrector's
+            // cells.bin binned the half-step positions r^{n+1/2} (the step then moved every
+            // fluid particle on to r^{n+1}), before its exclude node marked the particles it
+            // excluded, which are still in fluid slots; at t = 0 no step has binned anything
+            // yet. So the probes bin the current positions and kinds into it here, a counting
+            // sort of the cost of cells.bin once a sample interval; the list is a function of
+            // positions and kinds only, and the next step bins them again before any node
+            // reads it, so the steps see what they would have seen.
+            sim.cells().build(sim.grid(), st.positions(), st.kinds());
+        }
+        const CellList& cl = sim.cells();
+        const gauges::Particles parts{st.positions(), st.get<float>(st.id("rho")),
+                                      st.get<float>(st.id("pressure")),
+                                      st.get<Vec3f>(st.id("velocity")), mass_};
+        // Each probe fills its own values (the slow ones, front and profile, are parallel
+        // inside); the row and the maxima are then made in probe order.
+        std::vector<std::vector<double>> values(probes_.size());
+        tbb::parallel_for(std::size_t(0), probes_.size(),
+                          [&](std::size_t k) { values[k] = measure(probes_[k], cl, parts); });
         std::vector<double> row{sim.time()};
-        constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
-        for (auto& p : probes_) {
-            if (p.type == "profile") {
-                // Mean of the velocity component over the fluid particles in each bin (NaN
-                // for an empty bin); the maximum kept is the largest bin mean.
-                std::vector<double> sum(p.bins, 0.0);
-                std::vector<long> cnt(p.bins, 0);
-                const double w = (p.to - p.from) / p.bins;
-                for (std::size_t i = 0; i < st.size(); ++i) {
-                    if (kind[i] != kFluid)
-                        continue;
-                    const double u = (pos[i][p.axis] - p.from) / w;
-                    if (!(u >= 0 && u < p.bins))
-                        continue;
-                    const auto b = static_cast<std::size_t>(u);
-                    sum[b] += vel[i][p.component];
-                    ++cnt[b];
-                }
-                for (int b = 0; b < p.bins; ++b) {
-                    row.push_back(cnt[b] ? sum[b] / double(cnt[b]) : NAN);
-                    if (cnt[b])
-                        p.max_value = std::max(p.max_value, row.back());
-                }
-                continue;
-            }
-            if (p.type == "force") {
-                // The fluid force of the latest half-step on the structure's blocks.
-                Vec3d f = Vec3d::Zero();
-                for (const auto& b : blocks_->bodies)
-                    if (b.structure == p.structure_index)
-                        f += b.F_fluid;
-                for (int c = 0; c < 3; ++c)
-                    row.push_back(f[c]);
-                p.max_value = std::max(p.max_value, f.norm());
-                continue;
-            }
-            if (p.type == "front") {
-                double x = -std::numeric_limits<double>::infinity();
-                for (std::size_t i = 0; i < st.size(); ++i)
-                    if (kind[i] == kFluid && pos[i][2] - p.floor <= p.contact)
-                        x = std::max(x, pos[i][p.axis] + 0.5 * dp_);
-                row.push_back(std::isfinite(x) ? x : NAN);
-            } else if (p.type == "height") {
-                // Highest fluid particle within h horizontally, plus half a particle.
-                double z = -std::numeric_limits<double>::infinity();
-                const double r2h = kernel_.h * kernel_.h;
-                for (std::size_t i = 0; i < st.size(); ++i) {
-                    if (kind[i] != kFluid)
-                        continue;
-                    const double dx = pos[i][0] - p.at[0], dy = pos[i][1] - p.at[1];
-                    if (dx * dx + dy * dy < r2h)
-                        z = std::max(z, pos[i][2] + 0.5 * dp_);
-                }
-                row.push_back(std::isfinite(z) ? z : NAN);
-            } else {
-                // Shepard interpolation over fluid particles: sum f_j W V_j / sum W V_j.
-                double wsum = 0, psum = 0;
-                Vec3d vsum = Vec3d::Zero();
-                for (std::size_t i = 0; i < st.size(); ++i) {
-                    if (kind[i] != kFluid)
-                        continue;
-                    const double r2 = (pos[i] - p.at).squaredNorm();
-                    if (r2 >= r2max)
-                        continue;
-                    const double wv = kernel_.w(std::sqrt(r2)) * mass_ / rho[i];
-                    wsum += wv;
-                    psum += wv * pr[i];
-                    vsum += wv * vel[i].cast<double>();
-                }
-                if (p.type == "pressure") {
-                    row.push_back(wsum > 0 ? psum / wsum : NAN);
-                } else {
-                    for (int c = 0; c < 3; ++c)
-                        row.push_back(wsum > 0 ? vsum[c] / wsum : NAN);
-                }
-            }
-            // Velocity probes keep the maximum speed, the others the maximum value.
-            const double v = p.type == "velocity"
-                                 ? std::sqrt(row[row.size() - 1] * row[row.size() - 1] +
-                                             row[row.size() - 2] * row[row.size() - 2] +
-                                             row[row.size() - 3] * row[row.size() - 3])
-                                 : row.back();
-            if (std::isfinite(v))
-                p.max_value = std::max(p.max_value, v);
+        for (std::size_t k = 0; k < probes_.size(); ++k) {
+            Probe& p = probes_[k];
+            const std::vector<double>& v = values[k];
+            row.insert(row.end(), v.begin(), v.end());
+            // The maximum kept: of the value, of the speed for a velocity probe, of |F| for a
+            // force probe, of the bin means for a profile.
+            double m = -std::numeric_limits<double>::infinity();
+            if (p.type == "velocity")
+                m = std::sqrt(v[2] * v[2] + v[1] * v[1] + v[0] * v[0]);
+            else if (p.type == "force")
+                m = Vec3d(v[0], v[1], v[2]).norm();
+            else
+                for (double x : v)
+                    if (std::isfinite(x))
+                        m = std::max(m, x);
+            if (std::isfinite(m))
+                p.max_value = std::max(p.max_value, m);
         }
         csv_.row(row);
     }
@@ -243,12 +210,45 @@ public:
     }
 
 private:
+    /// One probe's values, in its probes.csv columns' order.
+    std::vector<double> measure(const Probe& p, const CellList& cl,
+                                const gauges::Particles& parts) const {
+        if (p.type == "height")
+            return {gauges::level(cl, parts, kernel_, dp_, p.at[0], p.at[1], p.at[2])};
+        if (p.type == "top")
+            // Within h horizontally, plus half a particle: the height probe before the level.
+            return {gauges::top(cl, parts, p.at[0], p.at[1], kernel_.h, 0.5 * dp_)};
+        if (p.type == "front")
+            return {gauges::front(cl, parts, p.axis, p.floor, p.contact, 0.5 * dp_)};
+        if (p.type == "profile")
+            return gauges::profile(cl, parts, p.axis, p.component, p.from, p.to, p.bins);
+        if (p.type == "force") {
+            // The fluid force of the latest half-step on the structure's blocks.
+            Vec3d f = Vec3d::Zero();
+            for (const auto& b : blocks_->bodies)
+                if (b.structure == p.structure_index)
+                    f += b.F_fluid;
+            return {f[0], f[1], f[2]};
+        }
+        // Shepard interpolation over fluid particles: sum f_j W V_j / sum W V_j.
+        const gauges::PointSums s = gauges::shepard(cl, parts, kernel_, p.at);
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        if (p.type == "pressure")
+            return {s.weight > 0 ? s.pressure / s.weight : nan};
+        std::vector<double> v(3, nan);
+        if (s.weight > 0)
+            for (int c = 0; c < 3; ++c)
+                v[c] = s.velocity[c] / s.weight;
+        return v;
+    }
+
     std::vector<Probe> probes_;
     std::map<std::string, std::string> where_; ///< force probes: file:line of their structure key
     const BlockSystem* blocks_ = nullptr;
     CsvWriter csv_;
     WendlandC2 kernel_;
     double dp_ = 0, mass_ = 1;
+    bool needs_cells_ = false; ///< a probe other than force reads particles
 };
 
 } // namespace
