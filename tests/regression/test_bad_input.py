@@ -99,6 +99,15 @@ attempt("terrain_nowhere", valley.replace('file = "valley.asc"', 'file = "valley
         r"terrain_nowhere\.toml:\d+: 'boundary\.terrain\[0\]' gives no ground anywhere in the "
         r"domain: its grid spans x 5000 to 6000")
 
+# Probes: a height or top probe reads a vertical line, which a periodic z axis has no end of; a
+# type the module does not know is named with the ones it does.
+attempt("probe_periodic_z", base.replace("[domain]", "[domain]\nperiodic = [false, false, true]")
+        .replace("dp = 0.02", "dp = 0.02\nc0 = 20.0"),
+        r"probe_periodic_z\.toml:\d+: key 'probe\[1\]\.type' 'height' reads a vertical line, which "
+        r"needs a closed z axis")
+attempt("probe_type", base.replace('type = "height"', 'type = "level"'),
+        r"probe_type\.toml:\d+: key 'probe\[1\]\.type' is 'level', expected one of: height, top, ")
+
 # What set-up will trim, and holes in a terrain, are reported in the log before any particle
 # is made (a NODATA hole is a warning naming where it is).
 rows = asc.splitlines()
