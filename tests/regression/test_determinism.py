@@ -8,7 +8,12 @@ blocks without fluid through their first breaks (the cantilever) and with water 
 both also with the DEM sub-cycle. Snapshots written from the store (case.output_overlap =
 false) are the same as the copies written beside the steps, and pair nodes run each alone
 (case.fuse_pairs = false) give the same bits as sharing one neighbour search.
-The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) must match too."""
+The blocks' and bonds' own series (blocks.csv, bonds.csv, bonds.h5) and the probes' (probes.csv:
+the dam break's level, top, front and pressure probes, found through the cell list and re-binned
+at each sample) must match too. Break tried for probes.csv: the probes' values put in the row
+in the order the threads finished them: 1 and 3 threads differ from the first row on. (Its 9
+digits do not show a sum's round-off: the level's sums cut into chunks by the thread count
+leave it unchanged; the probes' sums are tested to the bit in tests/unit/test_probes.cpp.)"""
 import os
 
 import h5py
@@ -146,7 +151,7 @@ for base, others in (("t1_graph", ("t2_graph", "t2_staged", "t1_direct", "t3_gra
                 a[x].dtype == b[x].dtype and np.array_equal(a[x].view(np.uint8), b[x].view(np.uint8))
                 for x in a)
         c.check(same, f"{base} and {other}: all {n} snapshots bitwise identical")
-        for series in ("blocks.csv", "bonds.csv"):
+        for series in ("blocks.csv", "bonds.csv", "probes.csv"):
             if os.path.exists(runs[base] + "/" + series):
                 with open(runs[base] + "/" + series) as fa, open(runs[other] + "/" + series) as fb:
                     c.check(fa.read() == fb.read(), f"{base} and {other}: {series} identical")
