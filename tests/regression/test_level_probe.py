@@ -4,6 +4,8 @@ fluid fraction falls to 0.5, a top probe the highest fluid particle (the height 
 - Drops over still water (the still tank with three single-particle fills 4-5 dp over its
   surface, near the gauge): the height probe reads the volume-based depth, particle count x dp^3
   / plan area, within 0.05 dp (why: beside the check); the top probe reads the highest drop.
+  Six more drops fall out of the domain beside the tank: no probe reads one after the step that
+  excluded it.
 - The quasi-2D dam break (cases/dambreak/slab.toml) with a row of height and top probes along
   the tank, sampled with a snapshot every 0.01 s to 0.65 s:
   * every reading equals an independent recomputation from the snapshot of the same instant
@@ -131,7 +133,7 @@ def wendland(r):
 
 def recompute(x, vol, gx, gy):
     """(level, top, fraction profile (z, f)) at (gx, gy) from every particle's every y image."""
-    best_top, zs_all, near = -np.inf, None, []
+    best_top, near = -np.inf, []
     for shift in (-LY, 0.0, LY):
         dx, dy = gx - x[:, 0], gy - (x[:, 1] + shift)
         rh2 = dx * dx + dy * dy
