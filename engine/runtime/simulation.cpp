@@ -270,6 +270,11 @@ void Simulation::build_graphs() {
     }
 }
 
+void Simulation::rebin_cells() {
+    checked::outside_step("Simulation::rebin_cells");
+    cells_.build(grid_, store_.positions(), store_.kinds());
+}
+
 void Simulation::resort() {
     const std::int64_t t0 = now_ns();
     cells_.build(grid_, store_.positions(), store_.kinds());

@@ -64,6 +64,11 @@ public:
         checked::outside_step("the cell list");
         return cells_;
     }
+    /// Outside a step: bins the current positions and kinds into the cell list, for a hook that
+    /// reads the list between steps (the probes). Between steps the list holds the corrector's
+    /// binning of the half-step positions, with particles excluded since still in it; the next
+    /// step bins again before any node reads the list, so the steps see what they would have.
+    void rebin_cells();
     /// The cell list as the resource "struct:cell_list" (NodeContext::read).
     Shared<const CellList> cell_list() const { return {struct_res("cell_list"), cells_}; }
     const std::string& case_name() const { return case_name_; }
