@@ -13,7 +13,14 @@ the dam break's level, top, front and pressure probes, found through the cell li
 at each sample) must match too. Break tried for probes.csv: the probes' values put in the row
 in the order the threads finished them: 1 and 3 threads differ from the first row on. (Its 9
 digits do not show a sum's round-off: the level's sums cut into chunks by the thread count
-leave it unchanged; the probes' sums are tested to the bit in tests/unit/test_probes.cpp.)"""
+leave it unchanged; the probes' sums are tested to the bit in tests/unit/test_probes.cpp.)
+
+Break tried for the thread counts: binning the cell list's particles with one atomic counter
+per cell (the classic parallel counting sort, whose order inside a cell follows the schedule)
+instead of each chunk's fixed offsets makes 1 thread differ from 2, 3, 4 and 7 threads, and from
+the staged executor, in the dam break and the bonded columns (snapshots, probes.csv, blocks.csv,
+bonds.csv). A thread-count-dependent tree for the conjugate gradient's dot products did not
+show: its double sums end cast to float."""
 import os
 
 import h5py
