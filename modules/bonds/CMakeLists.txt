@@ -1,1 +1,1 @@
-sabo_module(NAME bonds SOURCES bonds.cpp)
+sabo_module(NAME bonds SOURCES bonds.cpp bond_output.cpp)

@@ -18,6 +18,7 @@
 // of one structure by (1 - alpha): the method's literal F = F_fb + (1 - alpha) F_pb, kept for
 // comparison (at alpha = 1 the blocks of a structure then pass through each other).
 #include "bonds/bond_law.hpp"
+#include "bonds/bond_table.hpp"
 
 #include "blocks/block_system.hpp"
 #include "core/log.hpp"
@@ -37,34 +38,11 @@
 namespace sabo {
 namespace {
 
+using bonds::Bond;
+using bonds::BondState;
+
 constexpr auto kWall = static_cast<std::uint8_t>(Kind::boundary);
 constexpr auto kBlock = static_cast<std::uint8_t>(Kind::block);
-
-/// One bond between particle k of block a and particle l of block b (b = -1: the foundation,
-/// l a wall particle). Geometry is kept in each block's frame; it never changes.
-struct Bond {
-    int a = 0, b = -1;
-    int structure = 0;
-    Vec3d da = Vec3d::Zero();    ///< k in a's body frame
-    Vec3d db = Vec3d::Zero();    ///< l in b's body frame, or l's world position for the foundation
-    Vec3d shift = Vec3d::Zero(); ///< periodic image: dx = x_k - (x_l + shift)
-    Vec3d n0 = Vec3d::UnitZ();   ///< rest direction l -> k in a's body frame (world: foundation)
-    double d0 = 0;               ///< rest length
-    double mstar = 0;            ///< reduced mass of the two bodies / bonds between them
-    ParticleId id_k = 0, id_l = 0;
-};
-
-/// Committed state of a bond.
-struct BondState {
-    Vec3d xi_p = Vec3d::Zero(); ///< plastic offset, a's body frame (world for the foundation)
-    double up = 0;
-    BreakMode broken = BreakMode::none;
-    std::uint8_t unused[7] = {}; ///< what would be padding, zero: checkpoints write the bytes
-    double break_time = 0;
-    Vec3d break_position = Vec3d::Zero();
-};
-static_assert(sizeof(BondState) == 2 * sizeof(Vec3d) + 3 * sizeof(double),
-              "BondState has implicit padding: checkpoints would not be reproducible");
 
 class BondsModule final : public Module {
     /// The bond states (struct:bonds.state): committed, and the sub-cycle's working copy.
@@ -249,7 +227,7 @@ public:
             csv_ = CsvWriter(sim.out_dir() / "bonds.csv",
                              {"time_s", "structure", "bonds", "intact", "yielded", "broken"}, 9,
                              sim.resumed_at());
-        for (const auto& c : counts())
+        for (const auto& c : bonds::counts(bonds_, committed(), bonded_))
             csv_.row({sim.time(), double(c.structure), double(c.total), double(c.intact),
                       double(c.yielded), double(c.broken)});
         std::size_t broken = 0;
@@ -257,33 +235,35 @@ public:
             broken += s.broken != BreakMode::none;
         const bool changed = broken != written_broken_;
         if (changed) {
-            write_breaks(sim);
+            bonds::write_breaks(sim.out_dir(), sim.time(), bonds_, committed());
             written_broken_ = broken;
         }
         if (!first_logged_ && broken > 0) {
             first_logged_ = true;
-            const auto [t, i] = first_break();
+            const auto [t, i] = bonds::first_break(committed());
             const auto& st = committed()[i];
             log::info("bonds: first break at t = {:.6g} s ({}) between block {} and {} of "
                       "structure '{}' at ({:.4g}, {:.4g}, {:.4g}) m",
                       t, st.broken == BreakMode::tension ? "tension" : "shear", bonds_[i].a,
-                      partner(bonds_[i].b), sys_->structures[bonds_[i].structure].name,
+                      bonds::partner(bonds_[i].b), sys_->structures[bonds_[i].structure].name,
                       st.break_position[0], st.break_position[1], st.break_position[2]);
         }
         if (changed) {
             // Log each interface once, when its last bond breaks.
-            std::vector<Interface> sep;
-            for (const auto& f : interfaces())
+            std::vector<bonds::Interface> sep;
+            for (const auto& f : bonds::interfaces(bonds_, committed()))
                 if (f.separated())
                     sep.push_back(f);
-            std::stable_sort(sep.begin(), sep.end(), [](const Interface& x, const Interface& y) {
-                return x.last_break < y.last_break;
-            });
+            std::stable_sort(sep.begin(), sep.end(),
+                             [](const bonds::Interface& x, const bonds::Interface& y) {
+                                 return x.last_break < y.last_break;
+                             });
             for (std::size_t k = logged_separated_; k < sep.size(); ++k)
                 log::info("bonds: block {} and {} of structure '{}' separated at t = {:.6g} s: "
                           "all {} bonds between them broken ({} in tension, {} in shear)",
-                          sep[k].a, partner(sep[k].b), sys_->structures[sep[k].structure].name,
-                          sep[k].last_break, sep[k].total, sep[k].tension, sep[k].shear);
+                          sep[k].a, bonds::partner(sep[k].b),
+                          sys_->structures[sep[k].structure].name, sep[k].last_break, sep[k].total,
+                          sep[k].tension, sep[k].shear);
             logged_separated_ = sep.size(); // broken bonds stay broken: it only grows
         }
     }
@@ -318,12 +298,12 @@ public:
         if (literal_)
             return;
         if (sim.writes_output())
-            write_breaks(sim);
+            bonds::write_breaks(sim.out_dir(), sim.time(), bonds_, committed());
         toml::table per;
         std::size_t total = 0, broken = 0, yielded = 0, separated = 0;
         double first_separation = std::numeric_limits<double>::infinity();
-        const std::vector<Interface> faces = interfaces();
-        for (const auto& c : counts()) {
+        const std::vector<bonds::Interface> faces = bonds::interfaces(bonds_, committed());
+        for (const auto& c : bonds::counts(bonds_, committed(), bonded_)) {
             total += c.total;
             broken += c.broken;
             yielded += c.yielded;
@@ -345,7 +325,7 @@ public:
                               {"broken_in_tension", std::int64_t(f.tension)},
                               {"broken_in_shear", std::int64_t(f.shear)},
                               {"separated", f.separated()},
-                              {"offset", offset(f)}};
+                              {"offset", bonds::offset(sys_->bodies, f)}};
                 if (f.broken > 0)
                     e.insert("first_break_time", f.first_break);
                 if (f.separated()) {
@@ -366,7 +346,7 @@ public:
         m.insert("yielded_bonds", std::int64_t(yielded));
         m.insert("separated_interfaces", std::int64_t(separated));
         if (broken > 0)
-            m.insert("first_break_time", first_break().first);
+            m.insert("first_break_time", bonds::first_break(committed()).first);
         if (separated > 0)
             m.insert("first_separation_time", first_separation);
     }
@@ -583,145 +563,6 @@ private:
         return lim;
     }
 
-    struct Counts {
-        int structure = 0;
-        std::size_t total = 0, intact = 0, yielded = 0, broken = 0;
-        double first_break = -1;
-    };
-    std::vector<Counts> counts() const {
-        std::vector<Counts> out;
-        std::vector<int> row(sys_->structures.size(), -1);
-        for (std::size_t s = 0; s < sys_->structures.size(); ++s)
-            if (bonded_[s]) {
-                row[s] = int(out.size());
-                out.push_back({int(s)});
-            }
-        for (std::size_t i = 0; i < bonds_.size(); ++i) {
-            Counts& c = out[row[bonds_[i].structure]];
-            const auto& s = committed()[i];
-            ++c.total;
-            if (s.broken != BreakMode::none) {
-                ++c.broken;
-                if (c.first_break < 0 || s.break_time < c.first_break)
-                    c.first_break = s.break_time;
-            } else if (s.up > 0) {
-                ++c.yielded;
-            } else {
-                ++c.intact;
-            }
-        }
-        return out;
-    }
-    static double fraction(std::size_t a, std::size_t b) { return b ? double(a) / double(b) : 1.0; }
-
-    /// The bonds between one pair of blocks (b = -1: block a and the foundation). An interface
-    /// whose bonds are all broken is separated: its blocks are no longer held together.
-    struct Interface {
-        int structure = 0, a = 0, b = -1;
-        std::size_t total = 0, broken = 0, tension = 0, shear = 0;
-        double first_break = -1, last_break = -1; ///< the last: when it separated
-        Vec3d shift = Vec3d::Zero();              ///< b's periodic image next to a
-        bool separated() const { return broken == total; }
-    };
-    /// Interfaces ordered by (structure, a, b).
-    std::vector<Interface> interfaces() const {
-        std::map<std::tuple<int, int, int>, Interface> by;
-        for (std::size_t i = 0; i < bonds_.size(); ++i) {
-            const Bond& b = bonds_[i];
-            Interface& f = by[{b.structure, b.a, b.b}];
-            f.structure = b.structure;
-            f.a = b.a;
-            f.b = b.b;
-            f.shift = b.shift;
-            ++f.total;
-            const BondState& s = committed()[i];
-            if (s.broken == BreakMode::none)
-                continue;
-            ++f.broken;
-            ++(s.broken == BreakMode::tension ? f.tension : f.shear);
-            f.first_break =
-                f.first_break < 0 ? s.break_time : std::min(f.first_break, s.break_time);
-            f.last_break = std::max(f.last_break, s.break_time);
-        }
-        std::vector<Interface> out;
-        for (auto& [key, f] : by)
-            out.push_back(f);
-        return out;
-    }
-    /// How far the blocks of an interface have moved against each other since t = 0 (m): b's
-    /// centre seen from a's body frame, against the same at t = 0 (zero for any rigid motion of
-    /// the pair); for the foundation, a's displacement.
-    double offset(const Interface& f) const {
-        const Body& A = sys_->bodies[f.a];
-        if (f.b < 0)
-            return (A.R - A.R0).norm();
-        const Body& B = sys_->bodies[f.b];
-        const Vec3d now = A.offset(B.R + f.shift);
-        const Vec3d then = A.q_init.conjugate() * (B.R0 + f.shift - A.R0);
-        return (now - then).norm();
-    }
-    static std::string partner(int b) {
-        return b < 0 ? std::string("the foundation") : "block " + std::to_string(b);
-    }
-
-    /// (time, bond) of the earliest break (lowest bond index among equal times).
-    std::pair<double, std::size_t> first_break() const {
-        std::pair<double, std::size_t> best{std::numeric_limits<double>::infinity(), 0};
-        for (std::size_t i = 0; i < committed().size(); ++i)
-            if (committed()[i].broken != BreakMode::none && committed()[i].break_time < best.first)
-                best = {committed()[i].break_time, i};
-        return best;
-    }
-
-    /// bonds.h5: every broken bond, ordered by break time, and bonds.xdmf to show them in
-    /// ParaView as points.
-    void write_breaks(const Simulation& sim) const {
-        std::vector<std::size_t> order;
-        for (std::size_t i = 0; i < committed().size(); ++i)
-            if (committed()[i].broken != BreakMode::none)
-                order.push_back(i);
-        std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
-            return committed()[x].break_time < committed()[y].break_time;
-        });
-        const std::size_t n = order.size();
-        const std::vector<BondState>& state = committed();
-        auto of = [&](auto value) {
-            return [&, value](std::size_t r, std::size_t k) { return value(order[r], k); };
-        };
-        std::vector<SnapshotArray> arrays;
-        arrays.push_back(make_array<double>(
-            "time", n, 1, of([&](std::size_t i, std::size_t) { return state[i].break_time; })));
-        arrays.push_back(make_array<double>("position", n, 3, of([&](std::size_t i, std::size_t k) {
-                                                return state[i].break_position[int(k)];
-                                            })));
-        arrays.push_back(make_array<std::int32_t>(
-            "structure", n, 1,
-            of([&](std::size_t i, std::size_t) { return bonds_[i].structure; })));
-        arrays.push_back(make_array<std::int32_t>(
-            "block_a", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].a; })));
-        arrays.push_back(make_array<std::int32_t>(
-            "block_b", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].b; })));
-        arrays.push_back(make_array<std::uint64_t>(
-            "particle_a", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].id_k; })));
-        arrays.push_back(make_array<std::uint64_t>(
-            "particle_b", n, 1, of([&](std::size_t i, std::size_t) { return bonds_[i].id_l; })));
-        arrays.push_back(make_array<std::uint8_t>("mode", n, 1, of([&](std::size_t i, std::size_t) {
-                                                      return static_cast<std::uint8_t>(
-                                                          state[i].broken);
-                                                  })));
-        arrays.push_back(make_array<std::int32_t>("connectivity", n, 1,
-                                                  [](std::size_t r, std::size_t) { return r; }));
-        write_h5_arrays(sim.out_dir() / "bonds.h5", sim.time(), arrays);
-        if (n == 0)
-            return;
-        XdmfPoints broken{"broken_bonds", "bonds.h5", n, std::nullopt, {}};
-        for (const char* name : {"time", "structure", "block_a", "block_b", "mode"})
-            for (const auto& a : arrays)
-                if (a.name == name)
-                    broken.attributes.emplace_back(a.name, a.type, a.comps);
-        write_file_atomic(sim.out_dir() / "bonds.xdmf", xdmf_points({broken}));
-    }
-
     Simulation* sim_ = nullptr;
     BlockSystem* sys_ = nullptr;
     double dp_ = 0, cfl_ = 0.2, stiffness_factor_ = 1;
@@ -738,6 +579,7 @@ private:
     std::vector<std::int64_t> by_body_; ///< +(bond + 1) for end a, -(bond + 1) for end b
     Shared<DtLimit> limit_;
     const std::vector<BondState>& committed() const { return states_->committed; }
+    static double fraction(std::size_t a, std::size_t b) { return b ? double(a) / double(b) : 1.0; }
     CsvWriter csv_;
     std::size_t written_broken_ = 0;
     std::size_t logged_separated_ = 0; ///< separated interfaces the log has told
