@@ -12,6 +12,7 @@
 // nothing to the step. The pair terms of both passes are the SIMD kernels of hbp_batch.hpp on
 // the batched pair driver (gather_batched).
 #include "hbp/hbp_batch.hpp"
+#include "hbp/hbp_kernels.hpp"
 #include "hbp/rheology.hpp"
 #include "hbp/viscous_solver.hpp"
 #include "sph/fields.hpp"
@@ -31,10 +32,11 @@
 namespace sabo {
 namespace {
 
-constexpr auto kFluid = static_cast<std::uint8_t>(Kind::fluid);
-
-enum class Basal { noslip, freeslip, coulomb };
-enum class Form { morris, stress };
+using hbp::Basal;
+using hbp::ForceKernel;
+using hbp::Form;
+using hbp::kFluid;
+using hbp::StrainKernel;
 
 const char* basal_name(Basal b) {
     return b == Basal::noslip ? "noslip" : b == Basal::freeslip ? "freeslip" : "coulomb";
@@ -220,6 +222,7 @@ public:
             return;
         auto& st = sim.store();
         has_blocks_ = st.count(Kind::block) > 0;
+        setup_ = {consts_, r_, fluid_neighbours_only(), basal_, mu_base_};
         auto eta = st.get<float>(viscosity_);
         std::fill(eta.begin(), eta.end(), 0.0f);
         auto gd = st.get<float>(shear_rate_);
@@ -331,119 +334,6 @@ private:
     /// Free slip needs only fluid neighbours, unless blocks (always no-slip) are present.
     bool fluid_neighbours_only() const { return basal_ == Basal::freeslip && !has_blocks_; }
 
-    /// A viscous-system row while it is built: the neighbours' compact indices and the
-    /// geometric factors g = -m F r^2 / (r^2 + eps^2).
-    struct RowBuffer {
-        std::vector<std::uint32_t> col;
-        std::vector<float> g;
-        std::size_t n = 0;
-        /// Room for `more` entries after the n already there.
-        void reserve_more(std::size_t more) {
-            if (col.size() < n + more) {
-                col.resize(2 * (n + more));
-                g.resize(2 * (n + more));
-            }
-        }
-    };
-
-    /// The neighbour state and the wall kinds the pair terms need (hbp_batch.hpp).
-    HbpNeighbours neighbours(std::span<const std::uint8_t> kind, std::span<const Vec3f> vel,
-                             std::span<const float> rho) const {
-        return {.vel = reinterpret_cast<const float*>(vel.data()),
-                .rho = rho.data(),
-                .kind = kind.data()};
-    }
-    /// Walls (boundary and block particles) show the fluid the no-slip ghost velocity
-    /// 2 v_wall - v_i. The basal treatment applies to boundary particles only (free slip drops
-    /// them); rigid blocks are always no-slip, so that their viscous force has an exact reaction
-    /// (blocks.fluid).
-    WallKinds wall_kinds() const {
-        WallKinds w;
-        if (basal_ == Basal::freeslip)
-            w.skip = static_cast<std::uint8_t>(Kind::boundary);
-        w.block = static_cast<std::uint8_t>(Kind::block);
-        return w;
-    }
-
-    /// hbp.strain_rate on the batched driver: the velocity gradient (strain_batch), |gd| and eta;
-    /// with Implicit also the viscous system's row of i and its walls' ghost terms.
-    template <bool Implicit> struct StrainKernel {
-        const HbpModule& m;
-        std::span<const std::uint8_t> kind;
-        std::span<const Vec3f> vel;
-        std::span<const float> rho, pres;
-        std::span<float> eta, gd;
-        std::span<Sym6> stress; ///< empty for the Morris form
-        float support2;
-        ViscousSystem* sys = nullptr; ///< the rows to fill (implicit)
-        HbpNeighbours nb;
-        WallKinds wk;
-        struct Acc {
-            StrainLanes lanes;
-            RowBuffer* row = nullptr;
-        };
-        bool active(Index i) const { return kind[i] == kFluid; }
-        /// Free slip drops wall neighbours, which is the same as giving them the ghost velocity
-        /// v_i (no contribution to the gradient).
-        bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
-        float radius2() const { return support2; }
-        void begin(Index, Acc& a) const {
-            a.lanes.clear();
-            if constexpr (Implicit) {
-                static thread_local RowBuffer row;
-                row.n = 0;
-                a.row = &row;
-            }
-        }
-        void batch(Index i, Acc& a, const NeighborBatch::Part& part, int which) const {
-            const Vec3f& v = vel[i];
-            const HbpSelf si{v.x(), v.y(), v.z(), rho[i], 0.0f, 0.0f};
-            if (which == 1) {
-                if (wk.skip != 0xff)
-                    strain_batch<true, Implicit, true>(m.consts_, si, part, nb, wk, a.lanes);
-                else
-                    strain_batch<true, Implicit>(m.consts_, si, part, nb, wk, a.lanes);
-                return;
-            }
-            if constexpr (Implicit) {
-                RowBuffer& row = *a.row;
-                row.reserve_more(part.n);
-                strain_batch<false, true>(m.consts_, si, part, nb, wk, a.lanes,
-                                          row.g.data() + row.n, sys->compact.data(),
-                                          row.col.data() + row.n);
-                int n = part.n; // the padding (j = i) ends the part
-                while (n > 0 && part.j[n - 1] == i)
-                    --n;
-                row.n += static_cast<std::size_t>(n);
-            } else {
-                strain_batch<false, false>(m.consts_, si, part, nb, wk, a.lanes);
-            }
-        }
-        void end(Index i, const Acc& a) const {
-            const Mat3f G = a.lanes.grad();
-            const float g = shear_rate(G);
-            const double tau_y = m.r_.yield_stress(pres.empty() ? 0.0 : double(pres[i]));
-            const float e = static_cast<float>(m.r_.viscosity(g, tau_y));
-            gd[i] = g;
-            eta[i] = e;
-            if (!stress.empty())
-                stress[i] = Sym6::from((2.0f * e) * deviatoric_strain_rate(G));
-            if constexpr (Implicit) {
-                // A wall's ghost term 2 k_iw (v_w - v_i) with k_iw = g_iw 2 eta_i / (rho_i rho_w).
-                const std::uint32_t r = sys->compact[i];
-                const double w = 4.0 * double(e) / double(rho[i]);
-                sys->kdiag[r] = w * double(a.lanes.wall_g());
-                sys->wall_rhs[r] = w * a.lanes.wall_gv().template cast<double>();
-                const auto n = static_cast<std::uint32_t>(a.row->n);
-                std::uint64_t at = 0;
-                if (sys->place(r, n, at)) {
-                    std::copy_n(a.row->col.data(), n, sys->col.data() + at);
-                    std::copy_n(a.row->g.data(), n, sys->coef.data() + at);
-                }
-            }
-        }
-    };
-
     struct Stats {
         double nu = 0;  ///< max eta / rho (non-finite counts as the largest double)
         double eta = 0; ///< max eta
@@ -475,7 +365,7 @@ private:
         const auto rho_in = c.read<float>(rho_);
         auto make = [&](auto implicit) {
             return StrainKernel<decltype(implicit)::value>{
-                *this,
+                setup_,
                 kind,
                 vel,
                 rho_in,
@@ -485,11 +375,11 @@ private:
                 stress,
                 static_cast<float>(kernel_.support() * kernel_.support()),
                 sys,
-                neighbours(kind, vel, rho_in),
-                wall_kinds()};
+                hbp::neighbours(kind, vel, rho_in),
+                hbp::wall_kinds(basal_)};
         };
         if (implicit_) {
-            start_rows(*sys, kind);
+            start_rows(*sys, kind, kernel_.support() / dp_);
             const auto k = make(std::true_type{});
             return make_pass(k, [this, &c, k, sys] {
                 ViscousSystem& s = *sys;
@@ -554,67 +444,6 @@ private:
         count.max_eta = std::max(count.max_eta, s.eta);
     }
 
-    /// hbp.forces on the batched driver (force_batch): the viscous acceleration of fluid
-    /// particle i; with the Coulomb base the boundary walls' traction is capped at mu_base times
-    /// their normal force.
-    template <Form F> struct ForceKernel {
-        const HbpModule& m;
-        std::span<const std::uint8_t> kind;
-        std::span<const Vec3f> vel;
-        std::span<const float> rho, pres, eta;
-        std::span<const Sym6> stress;
-        std::span<Vec3f> accel;
-        float support2;
-        HbpNeighbours nb;
-        WallKinds wk;
-        using Acc = ForceLanes;
-        bool active(Index i) const { return kind[i] == kFluid; }
-        bool fluid_only(Index) const { return m.fluid_neighbours_only(); }
-        float radius2() const { return support2; }
-        void begin(Index, Acc& a) const { a.clear(); }
-        void batch(Index i, Acc& a, const NeighborBatch::Part& part, int which) const {
-            const Vec3f& v = vel[i];
-            const HbpSelf si{v.x(),
-                             v.y(),
-                             v.z(),
-                             rho[i],
-                             eta[i],
-                             pres.empty() ? 0.0f : pres[i],
-                             stress.empty() ? nullptr : stress[i].c};
-            constexpr bool kStress = F == Form::stress;
-            const HbpConst& c = m.consts_;
-            if (which == 0)
-                force_batch<false, kStress, false>(c, si, part, nb, wk, a);
-            else if (m.basal_ == Basal::coulomb)
-                force_batch<true, kStress, true>(c, si, part, nb, wk, a);
-            else if (wk.skip != 0xff)
-                force_batch<true, kStress, false, true>(c, si, part, nb, wk, a);
-            else
-                force_batch<true, kStress, false>(c, si, part, nb, wk, a);
-        }
-        void end(Index i, const Acc& a) const {
-            const Vec3f visc = ForceLanes::sum(a.visc);
-            Vec3f wall = ForceLanes::sum(a.wall);
-            if (m.basal_ == Basal::coulomb) {
-                // Coulomb base: the tangential wall traction is at most mu_base times the
-                // normal one; the fluid slips over the base beyond that.
-                const Vec3f wn = ForceLanes::sum(a.wn);
-                const float pn = wn.norm();
-                if (pn > 0) {
-                    const Vec3f nrm = wn / pn;
-                    const Vec3f normal = nrm.dot(wall) * nrm;
-                    const Vec3f tang = wall - normal;
-                    const float t = tang.norm();
-                    const float lim = static_cast<float>(m.mu_base_) * pn;
-                    wall = normal + (t > lim ? Vec3f(tang * (lim / t)) : tang);
-                } else {
-                    wall.setZero(); // no contact pressure, no friction
-                }
-            }
-            accel[i] += visc + wall;
-        }
-    };
-
     void forces(NodeContext& c) {
         const float support2 = static_cast<float>(kernel_.support() * kernel_.support());
         const auto kind = c.read<std::uint8_t>(kind_);
@@ -624,7 +453,7 @@ private:
             basal_ == Basal::coulomb ? c.read<float>(pressure_) : std::span<const float>{};
         const auto eta = c.read<float>(viscosity_);
         auto accel = c.accum<Vec3f>(accel_);
-        HbpNeighbours nb = neighbours(kind, vel, rho);
+        HbpNeighbours nb = hbp::neighbours(kind, vel, rho);
         nb.eta = eta.data();
         nb.p = pres.data();
         static_assert(sizeof(Sym6) == 6 * sizeof(float));
@@ -635,75 +464,15 @@ private:
         nb.stress = stress.empty() ? nullptr : stress.front().c;
         if (form_ == Form::morris)
             gather_batched(cells,
-                           ForceKernel<Form::morris>{*this, kind, vel, rho, pres, eta, stress,
-                                                     accel, support2, nb, wall_kinds()});
+                           ForceKernel<Form::morris>{setup_, kind, vel, rho, pres, eta, stress,
+                                                     accel, support2, nb, hbp::wall_kinds(basal_)});
         else
             gather_batched(cells,
-                           ForceKernel<Form::stress>{*this, kind, vel, rho, pres, eta, stress,
-                                                     accel, support2, nb, wall_kinds()});
+                           ForceKernel<Form::stress>{setup_, kind, vel, rho, pres, eta, stress,
+                                                     accel, support2, nb, hbp::wall_kinds(basal_)});
     }
 
     // --- implicit viscosity -------------------------------------------------------------------
-
-    /// Numbers the fluid particles and sizes the rows for this half-step's build.
-    void start_rows(ViscousSystem& s, std::span<const std::uint8_t> kind) {
-        const std::size_t n = kind.size();
-        s.compact.assign(n, ViscousSystem::kNone);
-        s.particle.clear();
-        for (std::size_t i = 0; i < n; ++i)
-            if (kind[i] == kFluid) {
-                s.compact[i] = static_cast<std::uint32_t>(s.particle.size());
-                s.particle.push_back(static_cast<Index>(i));
-            }
-        const std::size_t rows = s.particle.size();
-        s.row_begin.resize(rows);
-        s.row_len.resize(rows);
-        s.kdiag.resize(rows);
-        s.wall_rhs.resize(rows);
-        s.begin_build();
-        if (s.col.empty()) {
-            // First build: room for 60 % of a full kernel sphere of fluid neighbours a row; a
-            // run whose rows need more (a deep fluid) grows them once to what they use (one
-            // more pass in its first step), so the arrays hold what is used and 1/8 more.
-            const double per = 4.0 / 3.0 * std::numbers::pi * std::pow(kernel_.support() / dp_, 3);
-            const auto need = static_cast<std::size_t>(0.6 * per * double(rows)) + 64;
-            s.col.resize(need);
-            s.coef.resize(need);
-        }
-    }
-
-    /// The rows' coefficients k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) and the diagonal sums,
-    /// once every viscosity of the half-step is known.
-    static void finish_rows(ViscousSystem& s, std::span<const float> eta,
-                            std::span<const float> rho) {
-        viscous_detail::pfor(s.rows(), [&](std::size_t a) {
-            const Index i = s.particle[a];
-            const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
-            double sum = 0;
-            for (std::uint64_t e = e0; e < e1; ++e) {
-                const Index j = s.particle[s.col[e]];
-                const float k = s.coef[e] * (eta[i] + eta[j]) / (rho[i] * rho[j]);
-                s.coef[e] = k;
-                sum += double(k);
-            }
-            s.kdiag[a] += sum;
-        });
-    }
-
-    /// Counts of solves and iterations, the largest final residual, the last solve's figures.
-    struct SolverStats {
-        std::int64_t solves = 0, iterations = 0, max_iterations = 0, last_iterations = 0;
-        double max_residual = 0, last_residual = 0;
-        void add(const SolveResult& r) {
-            ++solves;
-            iterations += r.iterations;
-            max_iterations = std::max<std::int64_t>(max_iterations, r.iterations);
-            max_residual = std::max(max_residual, r.residual);
-            last_iterations = r.iterations;
-            last_residual = r.residual;
-        }
-        double mean() const { return solves ? double(iterations) / double(solves) : 0.0; }
-    };
 
     /// hbp.viscous_solve: v* = v^base + c accel (the explicit update without viscosity), the
     /// solve from the guess v* + c a_visc (the last solve's viscous acceleration), then accel +=
@@ -789,6 +558,7 @@ private:
     double mu_base_ = 0, h_ = 1, mass_ = 1;
     WendlandC2 kernel_;
     HbpConst consts_;
+    hbp::KernelSetup setup_; ///< what the pair kernels see of the above (initialize())
     Simulation* sim_ = nullptr;
     Shared<DtLimit> limit_;        ///< explicit viscosity only
     std::vector<Sym6> stress_own_; ///< the stress form's stresses, of hbp.strain_rate

@@ -23,6 +23,8 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <numbers>
+#include <span>
 #include <vector>
 
 namespace sabo {
@@ -230,5 +232,65 @@ inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::ve
     SolverWork work;
     return solve_viscous(s, c, b, x, tol, max_iterations, work);
 }
+
+/// Numbers the fluid particles (kind) as the system's rows and sizes the rows for a build.
+/// `support_dp`: the kernel's support over dp, for the first build's room.
+inline void start_rows(ViscousSystem& s, std::span<const std::uint8_t> kind, double support_dp) {
+    const std::size_t n = kind.size();
+    s.compact.assign(n, ViscousSystem::kNone);
+    s.particle.clear();
+    for (std::size_t i = 0; i < n; ++i)
+        if (kind[i] == static_cast<std::uint8_t>(Kind::fluid)) {
+            s.compact[i] = static_cast<std::uint32_t>(s.particle.size());
+            s.particle.push_back(static_cast<Index>(i));
+        }
+    const std::size_t rows = s.particle.size();
+    s.row_begin.resize(rows);
+    s.row_len.resize(rows);
+    s.kdiag.resize(rows);
+    s.wall_rhs.resize(rows);
+    s.begin_build();
+    if (s.col.empty()) {
+        // First build: room for 60 % of a full kernel sphere of fluid neighbours a row; a run
+        // whose rows need more (a deep fluid) grows them once to what they use (one more pass
+        // in its first step), so the arrays hold what is used and 1/8 more.
+        const double per = 4.0 / 3.0 * std::numbers::pi * std::pow(support_dp, 3);
+        const auto need = static_cast<std::size_t>(0.6 * per * double(rows)) + 64;
+        s.col.resize(need);
+        s.coef.resize(need);
+    }
+}
+
+/// The rows' coefficients k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) and the diagonal sums,
+/// once every viscosity of the half-step is known.
+inline void finish_rows(ViscousSystem& s, std::span<const float> eta, std::span<const float> rho) {
+    viscous_detail::pfor(s.rows(), [&](std::size_t a) {
+        const Index i = s.particle[a];
+        const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
+        double sum = 0;
+        for (std::uint64_t e = e0; e < e1; ++e) {
+            const Index j = s.particle[s.col[e]];
+            const float k = s.coef[e] * (eta[i] + eta[j]) / (rho[i] * rho[j]);
+            s.coef[e] = k;
+            sum += double(k);
+        }
+        s.kdiag[a] += sum;
+    });
+}
+
+/// Counts of solves and iterations, the largest final residual, the last solve's figures.
+struct SolverStats {
+    std::int64_t solves = 0, iterations = 0, max_iterations = 0, last_iterations = 0;
+    double max_residual = 0, last_residual = 0;
+    void add(const SolveResult& r) {
+        ++solves;
+        iterations += r.iterations;
+        max_iterations = std::max<std::int64_t>(max_iterations, r.iterations);
+        max_residual = std::max(max_residual, r.residual);
+        last_iterations = r.iterations;
+        last_residual = r.residual;
+    }
+    double mean() const { return solves ? double(iterations) / double(solves) : 0.0; }
+};
 
 } // namespace sabo
