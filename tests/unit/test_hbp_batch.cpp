@@ -3,7 +3,9 @@
 // (velocity gradient with no-slip ghosts, the implicit system's factors, the Morris and
 // stress-divergence forces, the Coulomb base's split and the free-slip skip), and the wall term
 // to the bit against the reaction that blocks.fluid evaluates per pair.
+#include "blocks/blocks_kernels.hpp"
 #include "hbp/hbp_batch.hpp"
+#include "sph_params.hpp"
 
 #include <doctest/doctest.h>
 
@@ -250,11 +252,23 @@ TEST_CASE("force_batch: Morris and stress-divergence terms, the Coulomb base's s
 }
 
 TEST_CASE("force_batch: each wall term is to the bit minus blocks.fluid's reaction") {
-    // blocks.fluid gives block particle k, for fluid neighbour j, the reaction
-    // -morris_wall_term(m, eta_j, rho_j, rho_k, F, r^2, eps^2, v_j, v_k) with F from
-    // WendlandC2::grad_factor(sqrt(r^2)) in float and the pair loops' float r^2: hbp.forces'
-    // wall term on j (force_batch) must be exactly its opposite, pair by pair.
+    // blocks.fluid's pair kernel (blocks::FluidKernel, the production code) gives block or wall
+    // particle k the reaction of fluid neighbour j; hbp.forces' wall term on j (force_batch)
+    // must be exactly its opposite, pair by pair. The kernel's pressure and artificial viscosity
+    // are switched off here (zero pressure, alpha 0: they add exact zeros), leaving its viscous
+    // term. Giving the kernel k's viscosity instead of j's made this fail.
     const Scene s(14);
+    SphParams p = test::water_params();
+    p.h = s.h; // the scene's kernel and particle mass
+    p.mass = s.mass;
+    p.alpha_h = p.beta_h = 0;
+    const blocks::FluidSetup fs(p, s.c.eta2, true, false);
+    std::vector<Vec3f> vel(s.rho.size());
+    for (std::size_t j = 0; j < vel.size(); ++j)
+        vel[j] = s.v(Index(j)).cast<float>();
+    const std::vector<float> zero(s.rho.size(), 0.0f);
+    std::vector<Vec3f> force(s.rho.size());
+    const blocks::FluidKernel kernel{fs, s.kind, vel, s.rho, zero, s.eta, force, {}};
     int checked = 0;
     for (int k = 0; k < Scene::n; ++k) {
         NeighborBatch::Part one;
@@ -270,13 +284,10 @@ TEST_CASE("force_batch: each wall term is to the bit minus blocks.fluid's reacti
         acc.clear();
         force_batch<true, false, false>(s.c, s.self(), one, s.nb(), WallKinds{}, acc);
         const Vec3f on_fluid = ForceLanes::sum(acc.visc);
+        // The kernel sees the pair from the solid's side: dx = x_k - x_j.
         const Index bk = one.j[0];
-        const float r2 = one.r2[0];
-        const Vec3f vj(s.vel[0], s.vel[1], s.vel[2]), vk(s.vel[3 * bk], s.vel[3 * bk + 1],
-                                                        s.vel[3 * bk + 2]);
-        const Vec3f reaction = -morris_wall_term(s.c.mass, s.eta[0], s.rho[0], s.rho[bk],
-                                                 s.w.grad_factor(std::sqrt(r2)), r2, s.c.eta2,
-                                                 vj, vk);
+        Vec3f reaction = Vec3f::Zero();
+        kernel.pair(bk, 0, -s.dx[1][k], double(one.r2[0]), reaction);
         checked += on_fluid == -reaction;
         CHECK(on_fluid.norm() > 0);
     }
