@@ -253,29 +253,25 @@ private:
     void fluid(NodeContext& c) {
         if (nslots_ == 0 && !wall_force_)
             return;
-        const FluidKernel k{fluid_,
-                            c.read<std::uint8_t>(kind_),
+        const FluidKernel k{{fluid_, c.read<std::uint8_t>(kind_), block_particles(c)},
                             c.read<Vec3f>(velocity_),
                             c.read<float>(rho_),
                             c.read<float>(pressure_),
                             viscous_ && !implicit_viscous_ ? c.read<float>(viscosity_)
                                                            : std::span<const float>{},
-                            c.write<Vec3f>(fluid_force_),
-                            block_particles(c)};
+                            c.write<Vec3f>(fluid_force_)};
         gather_pairs(c.read(sim_->cell_list()), k);
     }
 
     void fluid_viscous(NodeContext& c) {
         if (nslots_ == 0 && !wall_force_)
             return;
-        const FluidViscousKernel k{fluid_,
-                                   c.read<std::uint8_t>(kind_),
+        const FluidViscousKernel k{{fluid_, c.read<std::uint8_t>(kind_), block_particles(c)},
                                    c.read<Vec3f>(velocity_),
                                    c.read<Vec3f>(viscous_velocity_),
                                    c.read<float>(rho_),
                                    c.read<float>(viscosity_),
-                                   c.write<Vec3f>(fluid_force_),
-                                   block_particles(c)};
+                                   c.write<Vec3f>(fluid_force_)};
         gather_pairs(c.read(sim_->cell_list()), k);
     }
 

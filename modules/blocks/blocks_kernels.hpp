@@ -39,29 +39,30 @@ struct FluidSetup {
           support2(static_cast<float>(kernel.support() * kernel.support())) {}
 };
 
-/// The particles the fluid kernels visit: the block particles alone (slots), unless the
-/// walls' force is wanted too.
-inline std::optional<std::span<const Index>> solid_subset(const FluidSetup& s,
-                                                          std::span<const Index> slots) {
-    if (s.wall_force)
-        return std::nullopt;
-    return slots;
-}
-
-struct FluidKernel {
+/// What the fluid kernels share: the solid particles they visit (the block particles, and
+/// with wall_force the wall particles too) and their fluid neighbours.
+struct SolidSide {
     const FluidSetup& s;
     std::span<const std::uint8_t> kind;
+    std::span<const Index> slots; ///< blocks.slots: the block particles
+    /// The block particles alone, unless the walls' force is wanted too.
+    std::optional<std::span<const Index>> subset() const {
+        if (s.wall_force)
+            return std::nullopt;
+        return slots;
+    }
+    bool active(Index i) const { return kind[i] == kBlock || (s.wall_force && kind[i] == kWall); }
+    bool fluid_only(Index) const { return true; }
+};
+
+struct FluidKernel : SolidSide {
     std::span<const Vec3f> vel;
     std::span<const float> rho, pres;
     std::span<const float> eta; ///< the fluid's viscosity; empty: no viscous term here
     std::span<Vec3f> force;
-    std::span<const Index> slots; ///< blocks.slots: the block particles
     using Acc = Vec3f;
     /// dx and r2 bit for bit as sph.forces sees the pair (from the other side).
     static constexpr bool kCellOffsets = true;
-    std::optional<std::span<const Index>> subset() const { return solid_subset(s, slots); }
-    bool active(Index i) const { return kind[i] == kBlock || (s.wall_force && kind[i] == kWall); }
-    bool fluid_only(Index) const { return true; }
     void begin(Index, Acc& a) const { a.setZero(); }
     void pair(Index k, Index j, const Vec3d& dx, double r2, Acc& a) const {
         const float r2f = static_cast<float>(r2); // exact: the pair loop's float r2
@@ -86,18 +87,12 @@ struct FluidKernel {
 /// blocks.fluid_viscous (implicit viscosity): minus the no-slip wall term that the implicit
 /// solve gave fluid particle j from k, with j's solved velocity (viscous_velocity), added to
 /// the pressure force blocks.fluid left in fluid_force.
-struct FluidViscousKernel {
-    const FluidSetup& s;
-    std::span<const std::uint8_t> kind;
+struct FluidViscousKernel : SolidSide {
     std::span<const Vec3f> vel, vvel;
     std::span<const float> rho, eta;
     std::span<Vec3f> force;
-    std::span<const Index> slots; ///< blocks.slots: the block particles
     using Acc = Vec3f;
     static constexpr bool kCellOffsets = true;
-    std::optional<std::span<const Index>> subset() const { return solid_subset(s, slots); }
-    bool active(Index i) const { return kind[i] == kBlock || (s.wall_force && kind[i] == kWall); }
-    bool fluid_only(Index) const { return true; }
     void begin(Index, Acc& a) const { a.setZero(); }
     void pair(Index k, Index j, const Vec3d&, double r2, Acc& a) const {
         const float r2f = static_cast<float>(r2);

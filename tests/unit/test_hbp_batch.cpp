@@ -268,7 +268,7 @@ TEST_CASE("force_batch: each wall term is to the bit minus blocks.fluid's reacti
         vel[j] = s.v(Index(j)).cast<float>();
     const std::vector<float> zero(s.rho.size(), 0.0f);
     std::vector<Vec3f> force(s.rho.size());
-    const blocks::FluidKernel kernel{fs, s.kind, vel, s.rho, zero, s.eta, force, {}};
+    const blocks::FluidKernel kernel{{fs, s.kind, {}}, vel, s.rho, zero, s.eta, force};
     int checked = 0;
     for (int k = 0; k < Scene::n; ++k) {
         NeighborBatch::Part one;
