@@ -6,6 +6,7 @@
 #include "module/registry.hpp"
 #include "runtime/simulation.hpp"
 #include "sph/fields.hpp"
+#include "symplectic/symplectic_step.hpp"
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -15,13 +16,8 @@
 namespace sabo {
 namespace {
 
-/// Why a particle was excluded (excluded.h5 `reason`).
-enum class Why : std::uint8_t {
-    density_low = 1,
-    density_high = 2,
-    left_domain = 3,
-    non_finite = 4
-};
+using symplectic::Why;
+
 const char* why_name(Why w) {
     switch (w) {
     case Why::density_low:
@@ -134,18 +130,17 @@ private:
                 const bool fluid = kind[i] == kFluid;
                 if (pred) {
                     save_r[i] = rho[i];
-                    rho[i] = rn[i] + 0.5f * dtf * drho[i];
+                    rho[i] = symplectic::predict_density(rn[i], drho[i], dtf);
                     if (fluid) {
                         save_v[i] = vel[i];
-                        vel[i] = vn[i] + (0.5f * dtf) * acc[i];
-                        pos[i] = dom.wrap(pos[i] + (0.5 * dt) * vn[i].cast<double>());
+                        vel[i] = symplectic::predict_velocity(vn[i], acc[i], dtf);
+                        pos[i] = symplectic::drift(dom, pos[i], vn[i], dt);
                     }
                 } else {
-                    const float eps = -(drho[i] / rho[i]) * dtf;
-                    rho[i] = rn[i] * (2.0f - eps) / (2.0f + eps);
+                    rho[i] = symplectic::correct_density(rn[i], rho[i], drho[i], dtf);
                     if (fluid) {
-                        vel[i] = vn[i] + dtf * acc[i];
-                        pos[i] = dom.wrap(pos[i] + (0.5 * dt) * vel[i].cast<double>());
+                        vel[i] = symplectic::correct_velocity(vn[i], acc[i], dtf);
+                        pos[i] = symplectic::drift(dom, pos[i], vel[i], dt);
                     }
                 }
             }
@@ -171,20 +166,11 @@ private:
                 for (std::size_t i = r.begin(); i < r.end(); ++i) {
                     if (kind[i] != static_cast<std::uint8_t>(Kind::fluid))
                         continue;
-                    const bool finite = std::isfinite(rho[i]) && pos[i].allFinite();
-                    Why why{};
-                    if (!finite)
-                        why = Why::non_finite;
-                    else if (rho[i] < rho_min_)
-                        why = Why::density_low;
-                    else if (rho[i] > rho_max_)
-                        why = Why::density_high;
-                    else if (!dom.inside(pos[i]))
-                        why = Why::left_domain;
-                    else
+                    const auto why = symplectic::exclusion(rho[i], pos[i], rho_min_, rho_max_, dom);
+                    if (!why)
                         continue;
                     l.push_back(
-                        {step.time, step.step, pos[i], vel[i], rho[i], id[i], kind[i], why});
+                        {step.time, step.step, pos[i], vel[i], rho[i], id[i], kind[i], *why});
                     kind[i] = static_cast<std::uint8_t>(Kind::excluded);
                 }
                 return l;
