@@ -213,8 +213,15 @@ int main(int argc, char** argv) {
                     "Failure criterion on a run.json metric, e.g. 'intact_bond_fraction < 0.9'")
         ->required();
     swp->add_option("--out", sw.out_dir, "Output folder (default out/<case folder>_sweep)");
-    swp->add_option("--threads", sw.threads, "Worker threads of each run (0 = all cores)")
+    swp->add_option("--threads", sw.threads,
+                    "Worker threads of each run (0 = the cores divided by --jobs)")
         ->check(CLI::NonNegativeNumber);
+    swp->add_option("--jobs", sw.jobs,
+                    "Runs at once on this machine (a bisection then evaluates that many points a "
+                    "round)")
+        ->check(CLI::PositiveNumber);
+    swp->add_option("--resume", sw.resume,
+                    "Go on with an interrupted sweep in this folder: finished runs are reused");
     swp->add_option("--set", sw.overrides, "Override a case key in every run (repeatable)");
 
     try {

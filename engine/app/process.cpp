@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
 #include <fstream>
 
@@ -15,7 +16,7 @@ namespace sabo {
 
 extern const char* const kRunPlotScript; // scripts/plot.py, generated into plot_script.cpp
 
-int run_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
+int start_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
     std::vector<char*> argv;
     for (const auto& a : args)
         argv.push_back(const_cast<char*>(a.c_str()));
@@ -31,6 +32,9 @@ int run_child(const std::vector<std::string>& args, const std::filesystem::path&
         throw Error("cannot start '" + args[0] + "': fork failed");
     }
     if (pid == 0) {
+        // A process group of its own: a Ctrl-C at the terminal reaches the parent alone, which
+        // decides what its children get (sabo sweep hands each run one SIGINT).
+        setpgid(0, 0);
         if (fd >= 0) {
             dup2(fd, 1); // dup2's copies do not keep O_CLOEXEC
             dup2(fd, 2);
@@ -40,10 +44,20 @@ int run_child(const std::vector<std::string>& args, const std::filesystem::path&
     }
     if (fd >= 0)
         ::close(fd);
+    return pid;
+}
+
+int exit_code(int wait_status) {
+    return WIFEXITED(wait_status) ? WEXITSTATUS(wait_status) : 128 + WTERMSIG(wait_status);
+}
+
+int run_child(const std::vector<std::string>& args, const std::filesystem::path& log) {
+    const pid_t pid = start_child(args, log);
     int status = 0;
-    if (waitpid(pid, &status, 0) < 0)
-        throw Error("waitpid failed for '" + args[0] + "'");
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    while (waitpid(pid, &status, 0) < 0)
+        if (errno != EINTR)
+            throw Error("waitpid failed for '" + args[0] + "'");
+    return exit_code(status);
 }
 
 std::string self_exe() {

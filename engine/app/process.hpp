@@ -10,6 +10,12 @@ namespace sabo {
 /// returns its exit status (128 + signal if it was killed, 127 if it could not start).
 int run_child(const std::vector<std::string>& args, const std::filesystem::path& log);
 
+/// Starts args[0] as run_child does and returns its pid without waiting.
+int start_child(const std::vector<std::string>& args, const std::filesystem::path& log);
+
+/// An exit status as run_child returns it, from waitpid's status word.
+int exit_code(int wait_status);
+
 /// This executable's path (/proc/self/exe).
 std::string self_exe();
 

@@ -4,10 +4,22 @@
 
 #include "app/process.hpp"
 
+#include "io/output.hpp"
+#include "io/report.hpp"
+
 #include "core/error.hpp"
 #include "core/log.hpp"
 
 #include <nlohmann/json.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <csignal>
+#include <map>
+#include <thread>
 
 #include <cmath>
 #include <cstdio>
@@ -74,7 +86,223 @@ struct Row {
     int run = 0;
     double value = 0, metric = kNaN;
     bool meets = false;
+    std::string status; ///< run.json's: completed, or failed / interrupted
     std::string dir;
+};
+
+/// A sweep stopped by SIGINT / SIGTERM (exit status 130, the shell's for SIGINT).
+struct Interrupted : Error {
+    using Error::Error;
+};
+
+/// Set by SIGINT / SIGTERM while a sweep runs.
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void on_sweep_signal(int) {
+    g_stop = 1;
+}
+
+/// What makes two sweeps the same (sweep.json in the sweep's folder): --resume refuses a folder
+/// made by another.
+nlohmann::json identity(const SweepOptions& o) {
+    nlohmann::json j{{"case", std::filesystem::absolute(o.case_file).lexically_normal().string()},
+                     {"param", o.param},
+                     {"criterion", o.criterion},
+                     {"set", o.overrides},
+                     {"plugins", o.plugins}};
+    if (!o.values.empty()) {
+        j["values"] = o.values;
+    } else {
+        j["bisect"] = o.bisect;
+        j["tol"] = o.tol;
+        j["jobs"] = o.jobs; // the points a round evaluates depend on it
+    }
+    return j;
+}
+
+std::string read_text(const std::filesystem::path& p) {
+    std::ifstream in(p);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+}
+
+/// The runs of a sweep: each value in its own `sabo run` process, up to `jobs` at once, each
+/// finished run kept (sweep.csv is rewritten after every batch, in run order).
+class Runs {
+public:
+    Runs(const SweepOptions& o, const Criterion& crit, std::filesystem::path out)
+        : o_(o), crit_(crit), out_(std::move(out)), exe_(self_exe()) {
+        const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+        threads_ = o.threads > 0 ? o.threads
+                   : o.jobs > 1  ? std::max(1, static_cast<int>(cores) / o.jobs)
+                                 : 0;
+    }
+    int threads() const { return threads_; }
+    const std::vector<Row>& rows() const { return rows_; }
+
+    /// Runs (or, resuming, reuses) one run per value; returns their rows in the values' order.
+    std::vector<Row> batch(const std::vector<double>& values) {
+        std::vector<Row> b;
+        for (double v : values) {
+            Row r;
+            r.run = static_cast<int>(rows_.size() + b.size());
+            r.value = v;
+            char name[32];
+            std::snprintf(name, sizeof name, "run_%03d", r.run);
+            r.dir = (out_ / name).string();
+            b.push_back(r);
+        }
+        std::vector<std::size_t> todo;
+        for (std::size_t i = 0; i < b.size(); ++i)
+            if (!reuse(b[i]))
+                todo.push_back(i);
+        std::map<int, std::size_t> running; // pid -> row
+        std::size_t next = 0;
+        int failed = -1, failed_rc = 0;
+        bool forwarded = false;
+        while (next < todo.size() || !running.empty()) {
+            while (!g_stop && failed < 0 && running.size() < std::size_t(o_.jobs) &&
+                   next < todo.size()) {
+                Row& r = b[todo[next]];
+                running[start(r)] = todo[next];
+                ++next;
+            }
+            if (running.empty())
+                break;
+            int status = 0;
+            const pid_t pid = waitpid(-1, &status, 0);
+            if (pid < 0) {
+                if (errno != EINTR)
+                    throw Error("sweep: waitpid failed");
+                if (g_stop && !forwarded) {
+                    // One SIGINT to each run: it stops after its step, writing its outputs
+                    // and a run.json that says "interrupted" (a second would end it at once).
+                    for (const auto& [p, i] : running)
+                        kill(p, SIGINT);
+                    forwarded = true;
+                }
+                continue;
+            }
+            const auto it = running.find(pid);
+            if (it == running.end())
+                continue;
+            Row& r = b[it->second];
+            running.erase(it);
+            const int rc = exit_code(status);
+            if (rc == 0) {
+                finish(r);
+            } else {
+                r.status = std::filesystem::exists(std::filesystem::path(r.dir) / "run.json")
+                               ? status_of(r.dir)
+                               : "failed";
+                if (failed < 0 && !g_stop) {
+                    failed = static_cast<int>(&r - b.data());
+                    failed_rc = rc;
+                }
+            }
+        }
+        // Finished runs are kept (a resumed sweep reuses them) whatever stopped the batch.
+        for (const Row& r : b)
+            if (!r.status.empty())
+                rows_.push_back(r);
+        write_table();
+        if (g_stop)
+            throw Interrupted("sweep: interrupted; the finished runs are in " + out_.string() +
+                              "; go on with the same command and --resume " + out_.string());
+        if (failed >= 0) {
+            const Row& r = b[std::size_t(failed)];
+            throw Error("sweep: run " + std::to_string(r.run) + " (" + o_.param + " = " +
+                        fmt(r.value) + ") exited with " + std::to_string(failed_rc) + "; see " +
+                        (std::filesystem::path(r.dir) / "sweep_run.log").string());
+        }
+        return b;
+    }
+
+private:
+    static std::string status_of(const std::string& dir) {
+        try {
+            const auto j =
+                nlohmann::json::parse(read_text(std::filesystem::path(dir) / "run.json"));
+            return j.value("status", std::string("failed"));
+        } catch (const nlohmann::json::exception&) {
+            return "failed";
+        }
+    }
+
+    int start(const Row& r) {
+        std::vector<std::string> args{exe_};
+        for (const auto& p : o_.plugins) {
+            args.push_back("--plugin");
+            args.push_back(p);
+        }
+        args.insert(args.end(), {"run", o_.case_file, "--out", r.dir, "--quiet", "--threads",
+                                 std::to_string(threads_), "--set", o_.param + "=" + fmt(r.value)});
+        for (const auto& s : o_.overrides) {
+            args.push_back("--set");
+            args.push_back(s);
+        }
+        const std::filesystem::path dir(r.dir);
+        std::filesystem::create_directories(dir);
+        std::filesystem::remove(dir / "run.json");
+        std::ofstream(dir / "sweep_run.json")
+            << nlohmann::json{{"param", o_.param}, {"value", fmt(r.value)}}.dump() << "\n";
+        log::info("sweep: run {}: {} = {} ...", r.run, o_.param, fmt(r.value));
+        return start_child(args, dir / "sweep_run.log");
+    }
+
+    /// With --resume: a run of this number that finished (run.json "completed") is taken as it
+    /// is; one of another value means another sweep's plan.
+    bool reuse(Row& r) {
+        const std::filesystem::path dir(r.dir);
+        if (o_.resume.empty() || !std::filesystem::exists(dir / "sweep_run.json"))
+            return false;
+        std::string value;
+        try {
+            value = nlohmann::json::parse(read_text(dir / "sweep_run.json")).value("value", "");
+        } catch (const nlohmann::json::exception&) {
+            return false;
+        }
+        if (value != fmt(r.value))
+            throw Error("sweep: " + r.dir + " was run with " + o_.param + " = " + value +
+                        ", but this sweep's run " + std::to_string(r.run) + " is " + o_.param +
+                        " = " + fmt(r.value) + ": not the sweep that made " + out_.string());
+        if (!std::filesystem::exists(dir / "run.json") || status_of(r.dir) != "completed")
+            return false;
+        finish(r, false);
+        log::info("sweep: run {}: {} = {}: {} = {} (reused)", r.run, o_.param, fmt(r.value),
+                  crit_.metric, fmt(r.metric));
+        return true;
+    }
+
+    void finish(Row& r, bool tell = true) const {
+        r.metric = json_metric(read_text(std::filesystem::path(r.dir) / "run.json"), crit_.metric);
+        r.meets = crit_.holds(r.metric);
+        r.status = "completed";
+        if (tell)
+            log::info("sweep: run {}: {} = {}: {} = {}: {}", r.run, o_.param, fmt(r.value),
+                      crit_.metric, fmt(r.metric),
+                      r.meets ? "criterion holds" : "criterion does not hold");
+    }
+
+    void write_table() const {
+        std::ofstream table(out_ / "sweep.csv");
+        table << "run,value,metric,criterion,status,out\n";
+        std::vector<const Row*> order;
+        for (const Row& r : rows_)
+            order.push_back(&r);
+        std::sort(order.begin(), order.end(),
+                  [](const Row* a, const Row* b) { return a->run < b->run; });
+        for (const Row* r : order)
+            table << r->run << "," << fmt(r->value) << "," << fmt(r->metric) << ","
+                  << (r->meets ? 1 : 0) << "," << r->status << "," << r->dir << "\n";
+    }
+
+    const SweepOptions& o_;
+    const Criterion& crit_;
+    std::filesystem::path out_;
+    std::string exe_;
+    int threads_ = 0;
+    std::vector<Row> rows_;
 };
 
 const char* kPlot = R"(import csv, sys
@@ -97,6 +325,42 @@ fig.tight_layout()
 fig.savefig(sys.argv[2], dpi=120)
 )";
 
+/// sweep.html: the sweep's summary and plot, and a row per run with its metric, the criterion and
+/// links to the run's report.html and folder (relative, so the folder can be moved or served).
+void write_html(const std::filesystem::path& out, const SweepOptions& o, const Criterion& crit,
+                const std::vector<Row>& rows, const std::string& summary, bool png) {
+    std::ostringstream h;
+    h << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>sabo "
+         "sweep: "
+      << html_escape(o.param) << "</title>\n<style>\n"
+      << "body { font-family: sans-serif; margin: 2em; max-width: 1100px; color: #222; }\n"
+      << "table { border-collapse: collapse; margin: 1em 0; }\n"
+      << "td, th { border: 1px solid #ccc; padding: 3px 8px; text-align: left; font-size: 14px; }\n"
+      << ".holds { color: #c62828; } .fails { color: #1a7f37; }\n"
+      << "img { max-width: 100%; border: 1px solid #ddd; }\n"
+      << "</style>\n</head>\n<body>\n<h1>sabo sweep: " << html_escape(o.param) << "</h1>\n"
+      << "<p>Case <code>" << html_escape(o.case_file) << "</code>; criterion <code>"
+      << html_escape(crit.text()) << "</code>.</p>\n<pre>" << html_escape(summary) << "</pre>\n";
+    if (png)
+        h << "<img src=\"sweep.png\" alt=\"the metric against " << html_escape(o.param) << "\">\n";
+    h << "<table>\n<tr><th>run</th><th>" << html_escape(o.param) << "</th><th>"
+      << html_escape(crit.metric) << "</th><th>criterion</th><th>status</th><th>report</th></tr>\n";
+    std::vector<const Row*> order;
+    for (const Row& r : rows)
+        order.push_back(&r);
+    std::sort(order.begin(), order.end(),
+              [](const Row* a, const Row* b) { return a->value < b->value; });
+    for (const Row* r : order) {
+        const std::string name = std::filesystem::path(r->dir).filename().string();
+        h << "<tr><td>" << r->run << "</td><td>" << fmt(r->value) << "</td><td>" << fmt(r->metric)
+          << "</td><td class=\"" << (r->meets ? "holds\">holds" : "fails\">does not hold")
+          << "</td><td>" << html_escape(r->status) << "</td><td><a href=\"" << html_escape(name)
+          << "/report.html\">" << html_escape(name) << "</a></td></tr>\n";
+    }
+    h << "</table>\n</body>\n</html>\n";
+    write_file_atomic(out / "sweep.html", h.str());
+}
+
 } // namespace
 
 double json_metric(const std::string& json, const std::string& path) {
@@ -118,9 +382,13 @@ double json_metric(const std::string& json, const std::string& path) {
     return v->is_number() ? v->get<double>() : kNaN;
 }
 
-int sweep(const SweepOptions& o) {
+namespace {
+
+int sweep_runs(const SweepOptions& o) {
     if (o.values.empty() == o.bisect.empty())
         throw Error("sweep: give either --values a,b,c or --bisect LO:HI");
+    if (o.jobs < 1)
+        throw Error("sweep: --jobs must be at least 1");
     const Criterion crit = parse_criterion(o.criterion);
     // Every value is checked before anything runs or is written.
     std::vector<double> values;
@@ -138,81 +406,94 @@ int sweep(const SweepOptions& o) {
         if (!(hi > lo) || !(o.tol > 0))
             throw Error("sweep: --bisect needs LO < HI and --tol > 0");
     }
+    if (!o.resume.empty() && !o.out_dir.empty() &&
+        std::filesystem::path(o.out_dir).lexically_normal() !=
+            std::filesystem::path(o.resume).lexically_normal())
+        throw Error("sweep: --resume " + o.resume + " goes on in that folder; --out " + o.out_dir +
+                    " names another");
     const std::filesystem::path out =
-        o.out_dir.empty()
-            ? std::filesystem::path("out") /
-                  (std::filesystem::path(o.case_file).parent_path().filename().string() + "_sweep")
-            : std::filesystem::path(o.out_dir);
+        !o.resume.empty() ? std::filesystem::path(o.resume)
+        : !o.out_dir.empty()
+            ? std::filesystem::path(o.out_dir)
+            : std::filesystem::path("out") /
+                  (std::filesystem::path(o.case_file).parent_path().filename().string() + "_sweep");
+    const nlohmann::json id = identity(o);
+    if (!o.resume.empty()) {
+        const auto file = out / "sweep.json";
+        if (!std::filesystem::exists(file))
+            throw Error("sweep: --resume " + o.resume +
+                        ": no sweep.json there (not a sweep's "
+                        "folder, or one made before sweeps could resume)");
+        nlohmann::json was;
+        try {
+            was = nlohmann::json::parse(read_text(file));
+        } catch (const nlohmann::json::exception& e) {
+            throw Error("sweep: " + file.string() + ": " + e.what());
+        }
+        std::string differ;
+        for (const auto& [k, v] : id.items())
+            if (!was.contains(k) || was[k] != v)
+                differ += (differ.empty() ? "" : ", ") + k;
+        for (const auto& [k, v] : was.items())
+            if (!id.contains(k))
+                differ += (differ.empty() ? "" : ", ") + k;
+        if (!differ.empty())
+            throw Error("sweep: --resume " + o.resume +
+                        " was made by another sweep (it differs in " + differ + "; see " +
+                        file.string() + ")");
+    }
     std::filesystem::create_directories(out);
-    const std::string exe = self_exe();
-    std::vector<Row> rows;
-    std::ofstream table(out / "sweep.csv");
-    table << "run,value,metric,criterion,out\n";
+    std::ofstream(out / "sweep.json") << id.dump(2) << "\n";
 
-    auto evaluate = [&](double v) -> const Row& {
-        Row r;
-        r.run = static_cast<int>(rows.size());
-        r.value = v;
-        char name[32];
-        std::snprintf(name, sizeof name, "run_%03d", r.run);
-        r.dir = (out / name).string();
-        std::vector<std::string> args{exe};
-        for (const auto& p : o.plugins) {
-            args.push_back("--plugin");
-            args.push_back(p);
-        }
-        args.insert(args.end(), {"run", o.case_file, "--out", r.dir, "--quiet", "--threads",
-                                 std::to_string(o.threads), "--set", o.param + "=" + fmt(v)});
-        for (const auto& s : o.overrides) {
-            args.push_back("--set");
-            args.push_back(s);
-        }
-        std::filesystem::create_directories(r.dir);
-        const auto log = std::filesystem::path(r.dir) / "sweep_run.log";
-        log::info("sweep: run {}: {} = {} ...", r.run, o.param, fmt(v));
-        const int rc = run_child(args, log);
-        if (rc != 0)
-            throw Error("sweep: run " + std::to_string(r.run) + " (" + o.param + " = " + fmt(v) +
-                        ") exited with " + std::to_string(rc) + "; see " + log.string());
-        std::ifstream in(std::filesystem::path(r.dir) / "run.json");
-        std::stringstream text;
-        text << in.rdbuf();
-        r.metric = json_metric(text.str(), crit.metric);
-        r.meets = crit.holds(r.metric);
-        log::info("sweep: run {}: {} = {}: {} = {}: {}", r.run, o.param, fmt(v), crit.metric,
-                  fmt(r.metric), r.meets ? "criterion holds" : "criterion does not hold");
-        table << r.run << "," << fmt(v) << "," << fmt(r.metric) << "," << (r.meets ? 1 : 0) << ","
-              << r.dir << "\n";
-        table.flush();
-        rows.push_back(r);
-        return rows.back();
-    };
+    struct sigaction sa {};
+    sa.sa_handler = on_sweep_signal; // no SA_RESTART: a signal ends the wait for the runs
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, nullptr);
+    sigaction(SIGTERM, &sa, nullptr);
 
+    Runs runs(o, crit, out);
+    if (o.jobs > 1)
+        log::info("sweep: up to {} runs at once, {} threads each", o.jobs,
+                  runs.threads() > 0 ? std::to_string(runs.threads()) : "all");
     std::string summary;
     if (!values.empty()) {
-        for (double v : values)
-            evaluate(v);
-        for (const auto& r : rows)
+        for (const auto& r : runs.batch(values))
             summary += o.param + " = " + fmt(r.value) + ": " + crit.metric + " = " + fmt(r.metric) +
                        (r.meets ? " (holds)\n" : " (does not hold)\n");
     } else {
-        const bool at_lo = evaluate(lo).meets;
-        const bool at_hi = evaluate(hi).meets;
+        // Both ends together; then each round evaluates `jobs` points spaced evenly inside the
+        // interval and keeps the stretch where the criterion first changes from its value at
+        // LO: the interval shrinks (jobs + 1)-fold a round (bisection for --jobs 1).
+        const auto ends = o.jobs > 1 ? runs.batch({lo, hi})
+                                     : std::vector<Row>{runs.batch({lo})[0], runs.batch({hi})[0]};
+        const bool at_lo = ends[0].meets, at_hi = ends[1].meets;
         if (at_lo == at_hi)
             throw Error("sweep: the criterion '" + crit.text() + "' " +
                         (at_lo ? "holds" : "does not hold") + " at both " + o.param + " = " +
                         fmt(lo) + " and " + fmt(hi) + ": no threshold to bisect (see " +
                         (out / "sweep.csv").string() + ")");
         while (hi - lo > o.tol) {
-            const double mid = 0.5 * (lo + hi);
-            (evaluate(mid).meets == at_lo ? lo : hi) = mid;
+            std::vector<double> points;
+            for (int k = 1; k <= o.jobs; ++k)
+                points.push_back(o.jobs == 1 ? 0.5 * (lo + hi) : lo + (hi - lo) * k / (o.jobs + 1));
+            const auto round = runs.batch(points);
+            double new_lo = lo, new_hi = hi;
+            for (const auto& r : round) {
+                if (r.meets != at_lo) {
+                    new_hi = r.value;
+                    break;
+                }
+                new_lo = r.value;
+            }
+            lo = new_lo;
+            hi = new_hi;
         }
         summary = "threshold: " + o.param + " in [" + fmt(lo) + ", " + fmt(hi) + "] (width " +
                   fmt(hi - lo) + " <= " + fmt(o.tol) + "); '" + crit.text() + "' " +
                   (at_lo ? "holds" : "does not hold") + " at " + fmt(lo) + " and " +
-                  (at_lo ? "does not hold" : "holds") + " at " + fmt(hi) + "\n";
+                  (at_lo ? "does not hold" : "holds") + " at " + fmt(hi) + " (" +
+                  std::to_string(runs.rows().size()) + " runs)\n";
     }
-    table.close();
     std::printf("%s", summary.c_str());
     std::printf("sweep.csv: %s\n", (out / "sweep.csv").c_str());
 
@@ -229,7 +510,20 @@ int sweep(const SweepOptions& o) {
     else
         log::warn("no sweep.png (python3 with matplotlib failed; see {})",
                   (out / "plot_sweep.log").string());
+    write_html(out, o, crit, runs.rows(), summary, rc == 0);
+    std::printf("summary: %s\n", (out / "sweep.html").c_str());
     return 0;
+}
+
+} // namespace
+
+int sweep(const SweepOptions& o) {
+    try {
+        return sweep_runs(o);
+    } catch (const Interrupted& e) {
+        log::error("{}", e.what());
+        return 130;
+    }
 }
 
 } // namespace sabo

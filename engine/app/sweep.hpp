@@ -1,6 +1,7 @@
 // sabo sweep: runs a case for a list of values of one case key, or bisects that key between two
 // values against a failure criterion on a run.json metric ("intact_bond_fraction < 0.9").
-// Every run is an independent `sabo run` process with its own output folder.
+// Every run is an independent `sabo run` process with its own output folder; up to --jobs of
+// them run at once, and --resume DIR reuses the finished runs of an interrupted sweep.
 #pragma once
 #include <string>
 #include <vector>
@@ -15,7 +16,9 @@ struct SweepOptions {
     double tol = 0;                     ///< bisection stops when HI - LO <= tol
     std::string criterion;              ///< "<metric> <op> <number>", op one of < <= > >=
     std::string out_dir;                ///< default out/<case>_sweep
-    int threads = 0;                    ///< --threads of each run
+    int threads = 0;                    ///< --threads of each run (0: the cores / jobs)
+    int jobs = 1;                       ///< runs at once on this machine
+    std::string resume;                 ///< a sweep's folder to go on in
     std::vector<std::string> overrides; ///< extra --set for every run
     std::vector<std::string> plugins;   ///< --plugin for every run
 };

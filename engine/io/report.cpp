@@ -10,9 +10,7 @@
 
 namespace sabo {
 
-namespace {
-
-std::string escape(std::string_view s) {
+std::string html_escape(std::string_view s) {
     std::string o;
     for (char c : s)
         switch (c) {
@@ -33,6 +31,8 @@ std::string escape(std::string_view s) {
         }
     return o;
 }
+
+namespace {
 
 std::string value_text(const toml::node& n) {
     if (auto s = n.as_string())
@@ -59,7 +59,8 @@ void rows(const toml::node& n, const std::string& path, std::ostringstream& o) {
             rows(*a->get(i), path + "[" + std::to_string(i) + "]", o);
         return;
     }
-    o << "<tr><td>" << escape(path) << "</td><td>" << escape(value_text(n)) << "</td></tr>\n";
+    o << "<tr><td>" << html_escape(path) << "</td><td>" << html_escape(value_text(n))
+      << "</td></tr>\n";
 }
 
 double number(const toml::table& t, std::string_view key) {
@@ -92,7 +93,7 @@ std::string profile_svg(const toml::table& profile) {
         std::snprintf(text, sizeof text, "%.1f ms, %.1f %%, %lld calls", b.ms, 100 * b.share,
                       static_cast<long long>(b.calls));
         o << " <text x=\"" << label - 6 << "\" y=\"" << y + 14
-          << "\" text-anchor=\"end\" font-size=\"13\">" << escape(b.name) << "</text>\n"
+          << "\" text-anchor=\"end\" font-size=\"13\">" << html_escape(b.name) << "</text>\n"
           << " <rect x=\"" << label << "\" y=\"" << y << "\" width=\"" << w << "\" height=\""
           << row - 6 << "\" fill=\"#3b75af\"/>\n"
           << " <text x=\"" << label + w + 6 << "\" y=\"" << y + 14 << "\" font-size=\"12\">" << text
@@ -109,7 +110,7 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
     const std::string name = s["case"].value_or(std::string("?"));
     const std::string status = s["status"].value_or(std::string("?"));
     o << "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>sabo: "
-      << escape(name) << "</title>\n<style>\n"
+      << html_escape(name) << "</title>\n<style>\n"
       << "body { font-family: sans-serif; margin: 2em; max-width: 1100px; color: #222; }\n"
       << "table { border-collapse: collapse; margin-bottom: 1.5em; }\n"
       << "td, th { border: 1px solid #ccc; padding: 3px 8px; text-align: left; font-size: 14px; }\n"
@@ -119,16 +120,16 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
       << "img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }\n"
       << "pre { background: #f6f8fa; padding: 1em; overflow-x: auto; }\n"
       << "</style>\n</head>\n<body>\n";
-    o << "<h1>sabo run: " << escape(name) << "</h1>\n";
-    o << "<p class=\"status-" << escape(status) << "\"><b>" << escape(status) << "</b>";
+    o << "<h1>sabo run: " << html_escape(name) << "</h1>\n";
+    o << "<p class=\"status-" << html_escape(status) << "\"><b>" << html_escape(status) << "</b>";
     if (auto r = s["reason"].value<std::string>())
-        o << ": " << escape(*r);
+        o << ": " << html_escape(*r);
     o << "</p>\n";
 
     o << "<h2 id=\"summary\">Summary</h2>\n<table>\n";
     char buf[64];
     auto line = [&](const std::string& k, const std::string& v) {
-        o << "<tr><td>" << escape(k) << "</td><td>" << escape(v) << "</td></tr>\n";
+        o << "<tr><td>" << html_escape(k) << "</td><td>" << html_escape(v) << "</td></tr>\n";
     };
     line("case file", s["case_file"].value_or(std::string()));
     if (const auto* b = s["build"].as_table()) {
@@ -175,8 +176,8 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
     if (pngs.empty())
         o << "<p>No plots: <code>sabo run --plots</code> draws the series (matplotlib).</p>\n";
     for (const auto& p : pngs)
-        o << "<figure><img src=\"plots/" << escape(p) << "\" alt=\"" << escape(p)
-          << "\"><figcaption>" << escape(p) << "</figcaption></figure>\n";
+        o << "<figure><img src=\"plots/" << html_escape(p) << "\" alt=\"" << html_escape(p)
+          << "\"><figcaption>" << html_escape(p) << "</figcaption></figure>\n";
 
     o << "<h2 id=\"metrics\">Metrics</h2>\n<table>\n";
     if (const auto* m = s.get("metrics"))
@@ -188,7 +189,7 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
     if (const auto* p = s["parameters"].as_table()) {
         std::ostringstream t;
         t << toml::toml_formatter{*p};
-        o << escape(t.str());
+        o << html_escape(t.str());
     }
     o << "</pre>\n<p>Outputs: <a href=\"run.json\">run.json</a>, <a "
          "href=\"particles.xdmf\">particles.xdmf</a> (ParaView; <code>pvpython "

@@ -7,9 +7,12 @@
 
 #include <filesystem>
 #include <string>
+#include <string_view>
 
 namespace sabo {
 
+/// s with & < > " as HTML entities (text and attribute values of a page).
+std::string html_escape(std::string_view s);
 /// The page for `summary` (Simulation::summary()) of the run in `dir`.
 std::string report_html(const toml::table& summary, const std::filesystem::path& dir);
 /// Writes dir/report.html (atomically, like every output).
