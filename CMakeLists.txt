@@ -7,6 +7,7 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+include(GNUInstallDirs)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -150,6 +151,30 @@ configure_file(engine/app/plot_script.cpp.in ${CMAKE_BINARY_DIR}/plot_script.cpp
 add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp engine/app/process.cpp
                     ${CMAKE_BINARY_DIR}/plot_script.cpp)
 target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+# Install (cmake --install build --prefix P): bin/sabo, lib/libsabo_engine.so, the engine's
+# headers in include/sabo and a CMake package, so that out-of-tree modules build the way
+# examples/module_template does: find_package(sabo) gives sabo::engine and sabo_PLUGIN_ABI.
+include(CMakePackageConfigHelpers)
+set_target_properties(sabo PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+install(TARGETS sabo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set_target_properties(sabo_engine PROPERTIES EXPORT_NAME engine)
+install(TARGETS sabo_engine EXPORT saboTargets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY engine/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sabo
+        FILES_MATCHING PATTERN "*.hpp" PATTERN "app" EXCLUDE)
+install(EXPORT saboTargets NAMESPACE sabo:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sabo)
+# The plugin ABI version a plugin must return from sabo_plugin_abi() (module/module.hpp).
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/engine/module/module.hpp)
+file(STRINGS engine/module/module.hpp _abi REGEX "constexpr int kPluginAbi = [0-9]+")
+string(REGEX MATCH "kPluginAbi = ([0-9]+)" _abi "${_abi}")
+set(SABO_PLUGIN_ABI "${CMAKE_MATCH_1}")
+configure_package_config_file(cmake/saboConfig.cmake.in
+  ${CMAKE_BINARY_DIR}/saboConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sabo
+  PATH_VARS CMAKE_INSTALL_BINDIR)
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/saboConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/saboConfig.cmake ${CMAKE_BINARY_DIR}/saboConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sabo)
 
 if(SABO_BUILD_TESTS)
   find_package(doctest REQUIRED)

@@ -12,7 +12,9 @@ configure_file(io/paraview_script.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/paraview_sc
 # Shared so that out-of-tree plugins (--plugin lib.so) link against the same engine symbols.
 add_library(sabo_engine SHARED ${SABO_ENGINE_SOURCES}
   ${CMAKE_CURRENT_BINARY_DIR}/paraview_script.cpp)
-target_include_directories(sabo_engine PUBLIC ${PROJECT_SOURCE_DIR}/engine)
+target_include_directories(sabo_engine PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/engine>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/sabo>)
 target_include_directories(sabo_engine SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(sabo_engine
   PUBLIC TBB::tbb Eigen3::Eigen spdlog::spdlog tomlplusplus::tomlplusplus
@@ -31,3 +33,8 @@ endif()
 target_compile_definitions(sabo_engine PUBLIC SABO_VERSION="${PROJECT_VERSION}"
   SABO_BUILD_TYPE="${CMAKE_BUILD_TYPE}" SABO_COMPILER="${CMAKE_CXX_COMPILER_ID}-${CMAKE_CXX_COMPILER_VERSION}"
   SABO_ARCH_BUILT="${SABO_ARCH_BUILT}" SABO_SOURCE_ID="${SABO_SOURCE_ID}")
+if(SABO_CHECKED)
+  # The checked build's NodeContext and Shared carry their checks: a plugin built against an
+  # installed checked engine must see the same layout.
+  target_compile_definitions(sabo_engine INTERFACE SABO_CHECKED SABO_SANITIZED)
+endif()

@@ -36,6 +36,11 @@ foreach(t bad_input key_ranges mesh_import readers overlap plugin_cli trace inte
   add_test(NAME ${t} COMMAND ${SABO_PYTHON} ${REG}/test_${t}.py)
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "${SABO_TEST_ENV}" TIMEOUT 900)
 endforeach()
+# cmake --install of this build into a temporary prefix, and examples/module_template built
+# against that prefix alone and run as a plugin of the installed sabo.
+add_test(NAME install COMMAND ${SABO_PYTHON} ${REG}/test_install.py)
+set_tests_properties(install PROPERTIES TIMEOUT 900 ENVIRONMENT
+  "${SABO_TEST_ENV};SABO_BUILD_DIR=${CMAKE_BINARY_DIR};SABO_CMAKE=${CMAKE_COMMAND};SABO_CTEST=${CMAKE_CTEST_COMMAND}")
 # With a checked build beside this one (scripts/test.sh builds build-checked/, SABO_CHECKED=ON:
 # declared-access checks, ASan + UBSan): its unit tests; every built-in case a few dozen steps
 # in its sabo, and its access-fault plugin stopped (checked); the fuzz test throws its cases at
