@@ -32,9 +32,9 @@ public:
             .reads(sabo::field_res("kind"))
             .writes(sabo::field_res("speed"))
             .body = [this](sabo::NodeContext& c) {
-            const double top = speed_template::speeds(c.read<std::uint8_t>(kind_),
-                                                      c.read<sabo::Vec3f>(vel_), scale_,
-                                                      c.write<float>(speed_));
+            const double top =
+                speed_template::speeds(c.read<std::uint8_t>(kind_), c.read<sabo::Vec3f>(vel_),
+                                       scale_, c.write<float>(speed_));
             max_ = std::max(max_, top); // this node's own state: no other node reads it
         };
     }

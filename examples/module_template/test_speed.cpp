@@ -14,5 +14,5 @@ TEST_CASE("speeds: scale |v| for fluid particles, zero for the others, and the l
     CHECK(speed[0] == 10.0f); // 2 * |(3, 4, 0)|
     CHECK(speed[1] == 0.0f);  // a wall particle: not the fluid's
     CHECK(speed[2] == 2.0f);
-    CHECK(top == 10.0);       // the wall's 20 does not count
+    CHECK(top == 10.0); // the wall's 20 does not count
 }
