@@ -148,7 +148,7 @@ add_subdirectory(modules)
 file(READ ${CMAKE_SOURCE_DIR}/scripts/plot.py SABO_PLOT_PY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/scripts/plot.py)
 configure_file(engine/app/plot_script.cpp.in ${CMAKE_BINARY_DIR}/plot_script.cpp @ONLY)
-add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp engine/app/process.cpp
+add_executable(sabo engine/app/main.cpp engine/app/sweep.cpp engine/app/process.cpp engine/app/slurm.cpp
                     ${CMAKE_BINARY_DIR}/plot_script.cpp)
 target_link_libraries(sabo PRIVATE sabo_modules sabo_engine CLI11::CLI11 nlohmann_json::nlohmann_json)
 

@@ -222,6 +222,16 @@ int main(int argc, char** argv) {
         ->check(CLI::PositiveNumber);
     swp->add_option("--resume", sw.resume,
                     "Go on with an interrupted sweep in this folder: finished runs are reused");
+    swp->add_option("--launcher", sw.launcher,
+                    "local (child processes, the default) or slurm (each round one sbatch "
+                    "--array job; sabo must be at the same path on the compute nodes)")
+        ->check(CLI::IsMember({"local", "slurm"}));
+    swp->add_option("--sbatch", sw.sbatch,
+                    "Extra sbatch options for every job, e.g. '--partition=long --time=04:00:00'");
+    swp->add_option("--retries", sw.retries, "Submit a failed Slurm task again this often [0]")
+        ->check(CLI::NonNegativeNumber);
+    swp->add_flag("--dry-run", sw.dry_run,
+                  "Print the first round (its job script with --launcher slurm) and stop");
     swp->add_option("--set", sw.overrides, "Override a case key in every run (repeatable)");
 
     try {

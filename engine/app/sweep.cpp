@@ -3,6 +3,7 @@
 #include "app/sweep.hpp"
 
 #include "app/process.hpp"
+#include "app/slurm.hpp"
 
 #include "io/output.hpp"
 #include "io/report.hpp"
@@ -95,6 +96,11 @@ struct Interrupted : Error {
     using Error::Error;
 };
 
+/// --dry-run: the first batch was printed instead of run.
+struct DryRun : Error {
+    using Error::Error;
+};
+
 /// Set by SIGINT / SIGTERM while a sweep runs.
 volatile std::sig_atomic_t g_stop = 0;
 extern "C" void on_sweep_signal(int) {
@@ -156,15 +162,52 @@ public:
         for (std::size_t i = 0; i < b.size(); ++i)
             if (!reuse(b[i]))
                 todo.push_back(i);
+        if (o_.dry_run) {
+            print_dry_run(b, todo);
+            throw DryRun("dry run");
+        }
+        Failure failed;
+        if (o_.launcher == "slurm")
+            run_slurm(b, todo, failed);
+        else
+            run_local(b, todo, failed);
+        // Finished runs are kept (a resumed sweep reuses them) whatever stopped the batch.
+        for (const Row& r : b)
+            if (!r.status.empty())
+                rows_.push_back(r);
+        write_table();
+        if (g_stop)
+            throw Interrupted("sweep: interrupted; the finished runs are in " + out_.string() +
+                              "; go on with the same command and --resume " + out_.string());
+        if (failed.row >= 0) {
+            const Row& r = b[std::size_t(failed.row)];
+            throw Error("sweep: run " + std::to_string(r.run) + " (" + o_.param + " = " +
+                        fmt(r.value) + ") " + failed.why + "; see " +
+                        (std::filesystem::path(r.dir) / "sweep_run.log").string());
+        }
+        return b;
+    }
+
+private:
+    /// The first run of a batch that failed (row -1: none) and how.
+    struct Failure {
+        int row = -1;
+        std::string why;
+    };
+
+    /// The runs as child processes of this one, up to --jobs at once.
+    void run_local(std::vector<Row>& b, const std::vector<std::size_t>& todo, Failure& failed) {
         std::map<int, std::size_t> running; // pid -> row
         std::size_t next = 0;
-        int failed = -1, failed_rc = 0;
         bool forwarded = false;
         while (next < todo.size() || !running.empty()) {
-            while (!g_stop && failed < 0 && running.size() < std::size_t(o_.jobs) &&
+            while (!g_stop && failed.row < 0 && running.size() < std::size_t(o_.jobs) &&
                    next < todo.size()) {
                 Row& r = b[todo[next]];
-                running[start(r)] = todo[next];
+                prepare(r);
+                log::info("sweep: run {}: {} = {} ...", r.run, o_.param, fmt(r.value));
+                running[start_child(run_args(r), std::filesystem::path(r.dir) / "sweep_run.log")] =
+                    todo[next];
                 ++next;
             }
             if (running.empty())
@@ -192,33 +235,94 @@ public:
             if (rc == 0) {
                 finish(r);
             } else {
-                r.status = std::filesystem::exists(std::filesystem::path(r.dir) / "run.json")
-                               ? status_of(r.dir)
-                               : "failed";
-                if (failed < 0 && !g_stop) {
-                    failed = static_cast<int>(&r - b.data());
-                    failed_rc = rc;
-                }
+                r.status = unfinished_status(r.dir);
+                if (failed.row < 0 && !g_stop)
+                    failed = {static_cast<int>(&r - b.data()), "exited with " + std::to_string(rc)};
             }
         }
-        // Finished runs are kept (a resumed sweep reuses them) whatever stopped the batch.
-        for (const Row& r : b)
-            if (!r.status.empty())
-                rows_.push_back(r);
-        write_table();
-        if (g_stop)
-            throw Interrupted("sweep: interrupted; the finished runs are in " + out_.string() +
-                              "; go on with the same command and --resume " + out_.string());
-        if (failed >= 0) {
-            const Row& r = b[std::size_t(failed)];
-            throw Error("sweep: run " + std::to_string(r.run) + " (" + o_.param + " = " +
-                        fmt(r.value) + ") exited with " + std::to_string(failed_rc) + "; see " +
-                        (std::filesystem::path(r.dir) / "sweep_run.log").string());
-        }
-        return b;
     }
 
-private:
+    /// The runs as the tasks of one `sbatch --array` job (and, with --retries, the failed ones
+    /// again in another).
+    void run_slurm(std::vector<Row>& b, std::vector<std::size_t> todo, Failure& failed) {
+        const auto dir = out_ / "slurm";
+        std::filesystem::create_directories(dir);
+        for (int attempt = 0; !todo.empty(); ++attempt) {
+            std::vector<slurm::Task> tasks;
+            for (std::size_t i : todo) {
+                prepare(b[i]);
+                tasks.push_back({b[i].dir, run_args(b[i])});
+            }
+            char name[64];
+            std::snprintf(name, sizeof name, "round_%03d_%d", b[todo.front()].run, attempt);
+            const auto path = dir / (std::string(name) + ".sh");
+            std::ofstream(path) << slurm::script(tasks, slurm_cpus(), "sabo-sweep",
+                                                 (dir / (std::string(name) + "_%a.out")).string());
+            const auto states =
+                slurm::run(path.string(), o_.sbatch, tasks.size(), dir.string(), g_stop);
+            std::vector<std::size_t> again;
+            for (std::size_t k = 0; k < todo.size(); ++k) {
+                Row& r = b[todo[k]];
+                if (status_of_dir(r.dir) == "completed") {
+                    finish(r);
+                    continue;
+                }
+                r.status = unfinished_status(r.dir);
+                const std::string why =
+                    "failed under Slurm (JobState " + states[k].state +
+                    (states[k].exit_code.empty() ? std::string()
+                                                 : ", ExitCode " + states[k].exit_code) +
+                    ")";
+                log::warn("sweep: run {}: {} = {} {}", r.run, o_.param, fmt(r.value), why);
+                if (g_stop)
+                    continue;
+                if (attempt < o_.retries)
+                    again.push_back(todo[k]);
+                else if (failed.row < 0)
+                    failed = {static_cast<int>(todo[k]), why};
+            }
+            if (g_stop || failed.row >= 0)
+                return;
+            if (!again.empty())
+                log::info("sweep: retrying {} run{} under Slurm", again.size(),
+                          again.size() == 1 ? "" : "s");
+            todo = std::move(again);
+        }
+    }
+
+    /// With --dry-run: what the first batch would run (the job script with --launcher slurm).
+    /// A command line as bash would read it back.
+    static std::string shell_line(const std::vector<std::string>& args) {
+        std::string line;
+        for (const auto& a : args) {
+            if (!line.empty())
+                line += ' ';
+            line += slurm::quote(a);
+        }
+        return line;
+    }
+
+    void print_dry_run(const std::vector<Row>& b, const std::vector<std::size_t>& todo) const {
+        if (o_.launcher == "slurm") {
+            std::vector<slurm::Task> tasks;
+            for (std::size_t i : todo)
+                tasks.push_back({b[i].dir, run_args(b[i])});
+            const auto dir = out_ / "slurm";
+            const std::string cmd =
+                shell_line(slurm::sbatch_command(o_.sbatch, (dir / "round_000_0.sh").string()));
+            std::printf("# %s\n%s", cmd.c_str(),
+                        slurm::script(tasks, slurm_cpus(), "sabo-sweep",
+                                      (dir / "round_000_0_%a.out").string())
+                            .c_str());
+            return;
+        }
+        for (std::size_t i : todo)
+            std::printf("%s\n", shell_line(run_args(b[i])).c_str());
+    }
+
+    /// Under Slurm each task asks for its run's threads (--threads, default 1).
+    int slurm_cpus() const { return threads_ > 0 ? threads_ : 1; }
+
     static std::string status_of(const std::string& dir) {
         try {
             const auto j =
@@ -229,25 +333,42 @@ private:
         }
     }
 
-    int start(const Row& r) {
+    /// The `sabo run` command of a run.
+    std::vector<std::string> run_args(const Row& r) const {
         std::vector<std::string> args{exe_};
         for (const auto& p : o_.plugins) {
             args.push_back("--plugin");
-            args.push_back(p);
+            args.push_back(std::filesystem::absolute(p).string());
         }
-        args.insert(args.end(), {"run", o_.case_file, "--out", r.dir, "--quiet", "--threads",
-                                 std::to_string(threads_), "--set", o_.param + "=" + fmt(r.value)});
+        args.insert(args.end(), {"run", std::filesystem::absolute(o_.case_file).string(), "--out",
+                                 std::filesystem::absolute(r.dir).string(), "--quiet", "--threads",
+                                 std::to_string(o_.launcher == "slurm" ? slurm_cpus() : threads_),
+                                 "--set", o_.param + "=" + fmt(r.value)});
         for (const auto& s : o_.overrides) {
             args.push_back("--set");
             args.push_back(s);
         }
+        return args;
+    }
+
+    /// The run's folder, without a run.json of an earlier attempt, with sweep_run.json (the
+    /// value, for --resume).
+    void prepare(const Row& r) const {
         const std::filesystem::path dir(r.dir);
         std::filesystem::create_directories(dir);
         std::filesystem::remove(dir / "run.json");
         std::ofstream(dir / "sweep_run.json")
             << nlohmann::json{{"param", o_.param}, {"value", fmt(r.value)}}.dump() << "\n";
-        log::info("sweep: run {}: {} = {} ...", r.run, o_.param, fmt(r.value));
-        return start_child(args, dir / "sweep_run.log");
+    }
+
+    /// run.json's status of a run that did not exit cleanly ("failed" without one).
+    static std::string unfinished_status(const std::string& dir) {
+        return std::filesystem::exists(std::filesystem::path(dir) / "run.json") ? status_of(dir)
+                                                                                : "failed";
+    }
+    static std::string status_of_dir(const std::string& dir) {
+        return std::filesystem::exists(std::filesystem::path(dir) / "run.json") ? status_of(dir)
+                                                                                : "";
     }
 
     /// With --resume: a run of this number that finished (run.json "completed") is taken as it
@@ -442,8 +563,14 @@ int sweep_runs(const SweepOptions& o) {
                         " was made by another sweep (it differs in " + differ + "; see " +
                         file.string() + ")");
     }
-    std::filesystem::create_directories(out);
-    std::ofstream(out / "sweep.json") << id.dump(2) << "\n";
+    if (o.launcher != "local" && o.launcher != "slurm")
+        throw Error("sweep: --launcher '" + o.launcher + "': expected local or slurm");
+    if (o.launcher == "local" && (!o.sbatch.empty() || o.retries > 0))
+        throw Error("sweep: --sbatch and --retries are for --launcher slurm");
+    if (!o.dry_run) {
+        std::filesystem::create_directories(out);
+        std::ofstream(out / "sweep.json") << id.dump(2) << "\n";
+    }
 
     struct sigaction sa {};
     sa.sa_handler = on_sweep_signal; // no SA_RESTART: a signal ends the wait for the runs
@@ -520,6 +647,8 @@ int sweep_runs(const SweepOptions& o) {
 int sweep(const SweepOptions& o) {
     try {
         return sweep_runs(o);
+    } catch (const DryRun&) {
+        return 0;
     } catch (const Interrupted& e) {
         log::error("{}", e.what());
         return 130;

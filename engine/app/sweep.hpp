@@ -1,7 +1,8 @@
 // sabo sweep: runs a case for a list of values of one case key, or bisects that key between two
 // values against a failure criterion on a run.json metric ("intact_bond_fraction < 0.9").
 // Every run is an independent `sabo run` process with its own output folder; up to --jobs of
-// them run at once, and --resume DIR reuses the finished runs of an interrupted sweep.
+// them run at once (or, with --launcher slurm, each round is one sbatch array job), and --resume
+// DIR reuses the finished runs of an interrupted sweep.
 #pragma once
 #include <string>
 #include <vector>
@@ -19,6 +20,10 @@ struct SweepOptions {
     int threads = 0;                    ///< --threads of each run (0: the cores / jobs)
     int jobs = 1;                       ///< runs at once on this machine
     std::string resume;                 ///< a sweep's folder to go on in
+    std::string launcher = "local";     ///< local (child processes) or slurm (sbatch arrays)
+    std::string sbatch;                 ///< extra sbatch options (whitespace-separated)
+    int retries = 0;                    ///< a failed Slurm task is submitted again this often
+    bool dry_run = false;               ///< print the first batch (the job script) and stop
     std::vector<std::string> overrides; ///< extra --set for every run
     std::vector<std::string> plugins;   ///< --plugin for every run
 };
