@@ -5,11 +5,17 @@ id, walls grey and semi-transparent. sabo writes this script beside particles.xd
     pvpython open_in_paraview.py --screenshot a.png   headless: renders a PNG (under xvfb-run
                                                       where there is no display)
     pvpython open_in_paraview.py --time 0.5 ...       the snapshot nearest t = 0.5 s
+    pvpython open_in_paraview.py --views DIR          DIR/arrival.png, peak.png, end.png: the
+                                                      snapshots nearest the front's arrival and
+                                                      the peak fluid force (run.json) and the
+                                                      last one, one camera; DIR/views.json
+    pvpython open_in_paraview.py --movie run.gif      every snapshot, one camera, as a GIF
 
 Snapshots are point clouds (one vertex per particle) with the arrays of particles_*.h5; the
 `kind` array tells fluid (0), boundary (1) and block (2) particles apart.
 """
 import argparse
+import json
 import os
 import sys
 
@@ -77,11 +83,42 @@ def open_run(view, time=None):
     return reader, shown, t
 
 
+def moments():
+    """(name, time) of the views: the front's arrival and the peak fluid force on the first
+    structure (run.json's metrics, where the run has them) and the end."""
+    try:
+        with open(os.path.join(HERE, "run.json")) as f:
+            metrics = json.load(f).get("metrics", {})
+    except (OSError, ValueError):
+        metrics = {}
+    out = []
+    if isinstance(metrics.get("front_arrival_time"), (int, float)):
+        out.append(("arrival", float(metrics["front_arrival_time"])))
+    structures = metrics.get("structures") or {}
+    if structures:
+        first = structures[sorted(structures)[0]]
+        if isinstance(first.get("peak_fluid_force_time"), (int, float)):
+            out.append(("peak", float(first["peak_fluid_force_time"])))
+    out.append(("end", None))
+    return out
+
+
+def frame(view, shown, t):
+    """The view at the snapshot time t, the speed's colour range from that snapshot."""
+    view.ViewTime = t
+    for name, p in shown.items():
+        p.UpdatePipeline(t)
+        if name != "boundary":
+            pv.GetDisplayProperties(p, view).RescaleTransferFunctionToDataRange(False, False)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--screenshot", help="render a PNG to this path and exit")
     ap.add_argument("--time", type=float, help="the snapshot nearest this time (s)")
     ap.add_argument("--size", default="1280x720", help="screenshot size, WxH")
+    ap.add_argument("--views", help="render the run's views into this folder and exit")
+    ap.add_argument("--movie", help="render every snapshot into this GIF and exit")
     args, _ = ap.parse_known_args(sys.argv[1:])  # (the GUI passes options of its own)
     view = pv.GetActiveViewOrCreate("RenderView")
     view.Background = [1, 1, 1]
@@ -89,6 +126,40 @@ def main():
         view.UseColorPaletteForBackground = 0
     except AttributeError:
         pass
+    w, h = (int(v) for v in args.size.split("x"))
+    if args.views or args.movie:
+        # One camera for every frame: the one the last snapshot frames.
+        reader, shown, t_end = open_run(view, None)
+        times = list(reader.TimestepValues) if reader.TimestepValues else [t_end]
+        nearest = lambda t: t_end if t is None else min(times, key=lambda v: abs(v - t))
+        if args.views:
+            os.makedirs(args.views, exist_ok=True)
+            made = []
+            for name, t in moments():
+                ts = nearest(t)
+                frame(view, shown, ts)
+                path = os.path.join(args.views, name + ".png")
+                pv.SaveScreenshot(path, view, ImageResolution=[w, h],
+                                  FontScaling="Do not scale fonts")
+                made.append({"name": name, "time": t, "snapshot_time": ts, "file": name + ".png"})
+                print(f"sabo: view '{name}' at t = {ts:g} s: {path}")
+            with open(os.path.join(args.views, "views.json"), "w") as f:
+                json.dump(made, f, indent=1)
+        if args.movie:
+            from PIL import Image
+            import tempfile
+            frames = []
+            with tempfile.TemporaryDirectory() as tmp:
+                for k, ts in enumerate(times):
+                    frame(view, shown, ts)
+                    path = os.path.join(tmp, f"f{k:05d}.png")
+                    pv.SaveScreenshot(path, view, ImageResolution=[w, h],
+                                      FontScaling="Do not scale fonts")
+                    frames.append(Image.open(path).convert("P", palette=Image.ADAPTIVE))
+                frames[0].save(args.movie, save_all=True, append_images=frames[1:],
+                               duration=100, loop=0)
+            print(f"sabo: movie of {len(frames)} snapshots: {args.movie}")
+        return
     _, shown, t = open_run(view, args.time)
     print(f"sabo: t = {t:g} s: " + ", ".join(
         f"{n} {p.GetDataInformation().GetNumberOfPoints()}" for n, p in shown.items()))

@@ -183,7 +183,11 @@ int main(int argc, char** argv) {
                   "Periodic log lines instead of a progress line; no profile table");
     bool plots = false;
     run->add_flag("--plots", plots,
-                  "At the end, draw the series as PNG in OUT/plots (scripts/plot.py, matplotlib)");
+                  "At the end, draw the series as PNG in OUT/plots (scripts/plot.py, matplotlib) "
+                  "and render views of the particles in OUT/views (ParaView's pvpython)");
+    bool movie = false;
+    run->add_flag("--movie", movie,
+                  "At the end, render every snapshot into OUT/movie.gif (ParaView's pvpython)");
 
     auto* info =
         app.add_subcommand("info", "Particle counts, memory, modules and time-step estimate");
@@ -230,6 +234,9 @@ int main(int argc, char** argv) {
                     "Extra sbatch options for every job, e.g. '--partition=long --time=04:00:00'");
     swp->add_option("--retries", sw.retries, "Submit a failed Slurm task again this often [0]")
         ->check(CLI::NonNegativeNumber);
+    swp->add_flag("--plots", sw.plots,
+                  "Each run with --plots (its plots and views); sweep.html shows each run's view "
+                  "at its end side by side");
     swp->add_flag("--dry-run", sw.dry_run,
                   "Print the first round (its job script with --launcher slurm) and stop");
     swp->add_option("--set", sw.overrides, "Override a case key in every run (repeatable)");
@@ -274,8 +281,15 @@ int main(int argc, char** argv) {
             sim.setup();
             if (*run) {
                 interrupted = !sim.run();
-                if (plots && make_run_plots(sim.out_dir()))
-                    write_report(sim.last_summary(), sim.out_dir()); // now with the plots
+                if (plots) {
+                    make_run_plots(sim.out_dir());
+                    make_run_views(sim.out_dir());
+                }
+                if (movie)
+                    make_run_movie(sim.out_dir());
+                if (plots || movie) // report.html again, with the plots, views and movie (or
+                                    // why they are missing)
+                    write_report(sim.last_summary(), sim.out_dir());
             } else if (*info) {
                 const auto& st = sim.store();
                 std::printf("case %s (%s)\n", sim.case_name().c_str(), case_file.c_str());

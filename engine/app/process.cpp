@@ -10,6 +10,7 @@
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 
 namespace sabo {
@@ -82,6 +83,70 @@ bool make_run_plots(const std::filesystem::path& dir) {
     }
     log::warn("no plots (python3 with matplotlib failed; see {})", log.string());
     return false;
+}
+
+namespace {
+
+/// The command that runs OUT/open_in_paraview.py with args through pvpython, under xvfb-run
+/// where there is one (Debian's ParaView renders through X); empty, with the reason in `why`,
+/// where pvpython is missing.
+std::vector<std::string> pvpython_command(const std::filesystem::path& dir,
+                                          const std::vector<std::string>& args, std::string& why) {
+    auto found = [](const char* name) {
+        for (const char* d : {"/usr/bin/", "/usr/local/bin/"})
+            if (std::filesystem::exists(std::string(d) + name))
+                return std::string(d) + name;
+        return std::string();
+    };
+    const std::string pv = found("pvpython"), xvfb = found("xvfb-run");
+    if (pv.empty()) {
+        why = "pvpython (ParaView, Debian: python3-paraview) is not installed";
+        return {};
+    }
+    std::vector<std::string> cmd;
+    if (!xvfb.empty())
+        cmd = {xvfb, "-a", "-s", "-screen 0 1280x1024x24"};
+    else if (!std::getenv("DISPLAY")) {
+        why = "xvfb-run (Debian: xvfb) is not installed and there is no display";
+        return {};
+    }
+    cmd.push_back(pv);
+    cmd.push_back((dir / "open_in_paraview.py").string());
+    cmd.insert(cmd.end(), args.begin(), args.end());
+    return cmd;
+}
+
+bool run_paraview(const std::filesystem::path& dir, const std::vector<std::string>& args,
+                  const std::filesystem::path& log, const std::string& what) {
+    std::string why;
+    const auto cmd = pvpython_command(dir, args, why);
+    if (cmd.empty()) {
+        std::ofstream(log) << why << "\n";
+        log::warn("no {}: {}", what, why);
+        return false;
+    }
+    if (run_child(cmd, log) == 0)
+        return true;
+    log::warn("no {} (pvpython failed; see {})", what, log.string());
+    return false;
+}
+
+} // namespace
+
+bool make_run_views(const std::filesystem::path& dir) {
+    if (!run_paraview(dir, {"--views", (dir / "views").string(), "--size", "960x540"},
+                      dir / "views.log", "views"))
+        return false;
+    log::info("views in {}", (dir / "views").string());
+    return true;
+}
+
+bool make_run_movie(const std::filesystem::path& dir) {
+    if (!run_paraview(dir, {"--movie", (dir / "movie.gif").string(), "--size", "800x450"},
+                      dir / "movie.log", "movie"))
+        return false;
+    log::info("movie: {}", (dir / "movie.gif").string());
+    return true;
 }
 
 } // namespace sabo

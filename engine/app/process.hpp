@@ -27,4 +27,12 @@ std::string python3();
 /// Returns false (after a warning on stderr) when python3 or matplotlib failed.
 bool make_run_plots(const std::filesystem::path& dir);
 
+/// Renders the run's views (OUT/views/arrival.png, peak.png, end.png and views.json) through
+/// OUT/open_in_paraview.py in pvpython (under xvfb-run); log, or why not, in OUT/views.log.
+/// Returns false (after a warning) where ParaView is missing or failed.
+bool make_run_views(const std::filesystem::path& dir);
+
+/// OUT/movie.gif of every snapshot, the same way (log in OUT/movie.log).
+bool make_run_movie(const std::filesystem::path& dir);
+
 } // namespace sabo

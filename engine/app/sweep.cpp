@@ -348,6 +348,8 @@ private:
             args.push_back("--set");
             args.push_back(s);
         }
+        if (o_.plots)
+            args.push_back("--plots");
         return args;
     }
 
@@ -459,6 +461,8 @@ void write_html(const std::filesystem::path& out, const SweepOptions& o, const C
       << "td, th { border: 1px solid #ccc; padding: 3px 8px; text-align: left; font-size: 14px; }\n"
       << ".holds { color: #c62828; } .fails { color: #1a7f37; }\n"
       << "img { max-width: 100%; border: 1px solid #ddd; }\n"
+      << ".views { display: flex; flex-wrap: wrap; gap: 0.5em; }\n"
+      << ".views figure { margin: 0; flex: 1 1 30%; min-width: 280px; }\n"
       << "</style>\n</head>\n<body>\n<h1>sabo sweep: " << html_escape(o.param) << "</h1>\n"
       << "<p>Case <code>" << html_escape(o.case_file) << "</code>; criterion <code>"
       << html_escape(crit.text()) << "</code>.</p>\n<pre>" << html_escape(summary) << "</pre>\n";
@@ -478,7 +482,21 @@ void write_html(const std::filesystem::path& out, const SweepOptions& o, const C
           << "</td><td>" << html_escape(r->status) << "</td><td><a href=\"" << html_escape(name)
           << "/report.html\">" << html_escape(name) << "</a></td></tr>\n";
     }
-    h << "</table>\n</body>\n</html>\n";
+    h << "</table>\n";
+    // Each run's view at its end (sabo sweep --plots), side by side in the order of the value.
+    std::string views;
+    for (const Row* r : order) {
+        const std::string name = std::filesystem::path(r->dir).filename().string();
+        if (!std::filesystem::exists(std::filesystem::path(r->dir) / "views" / "end.png"))
+            continue;
+        views += "<figure><a href=\"" + html_escape(name) + "/report.html\"><img src=\"" +
+                 html_escape(name) + "/views/end.png\" alt=\"" + html_escape(name) +
+                 "\"></a><figcaption>" + html_escape(o.param) + " = " + fmt(r->value) + ": " +
+                 (r->meets ? "holds" : "does not hold") + "</figcaption></figure>\n";
+    }
+    if (!views.empty())
+        h << "<h2>The runs at their end</h2>\n<div class=\"views\">\n" << views << "</div>\n";
+    h << "</body>\n</html>\n";
     write_file_atomic(out / "sweep.html", h.str());
 }
 

@@ -24,6 +24,7 @@ struct SweepOptions {
     std::string sbatch;                 ///< extra sbatch options (whitespace-separated)
     int retries = 0;                    ///< a failed Slurm task is submitted again this often
     bool dry_run = false;               ///< print the first batch (the job script) and stop
+    bool plots = false;                 ///< each run with --plots (its plots and views)
     std::vector<std::string> overrides; ///< extra --set for every run
     std::vector<std::string> plugins;   ///< --plugin for every run
 };

@@ -5,6 +5,9 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <regex>
 #include <sstream>
 #include <vector>
 
@@ -103,6 +106,48 @@ std::string profile_svg(const toml::table& profile) {
     return o.str();
 }
 
+/// The rendered views (views/views.json, written by open_in_paraview.py --views) and the movie,
+/// or why there are none (views.log, or how to get them).
+void views(const std::filesystem::path& dir, std::ostream& o) {
+    std::ifstream in(dir / "views" / "views.json");
+    std::stringstream text;
+    text << in.rdbuf();
+    // Entries {"name": ..., "snapshot_time": ..., "file": ...}: read with a pattern (the file is
+    // sabo's own, one object per view).
+    static const std::regex entry(
+        R"re(\{[^}]*"name":\s*"(\w+)"[^}]*"snapshot_time":\s*([-0-9.eE+]+)[^}]*"file":\s*"([\w.]+)"[^}]*\})re");
+    const std::string t = text.str();
+    bool any = false;
+    for (std::sregex_iterator it(t.begin(), t.end(), entry), end; it != end; ++it) {
+        const std::string name = (*it)[1], time = (*it)[2], file = (*it)[3];
+        if (!any)
+            o << "<p>Fluid coloured by speed, blocks by block id, walls grey (ParaView, one "
+                 "camera).</p>\n<div class=\"views\">\n";
+        any = true;
+        const char* what = name == "arrival" ? "the front reaches the structure"
+                           : name == "peak"  ? "the peak fluid force"
+                                             : "the end";
+        char when[32];
+        std::snprintf(when, sizeof when, "%.4g", std::strtod(time.c_str(), nullptr));
+        o << "<figure><img src=\"views/" << html_escape(file) << "\" alt=\"" << html_escape(name)
+          << "\"><figcaption>" << what << ": t = " << when << " s</figcaption></figure>\n";
+    }
+    if (any)
+        o << "</div>\n";
+    if (std::filesystem::exists(dir / "movie.gif"))
+        o << "<p>Movie of every snapshot: <a href=\"movie.gif\">movie.gif</a>.</p>\n";
+    if (any)
+        return;
+    std::ifstream log(dir / "views.log");
+    std::string first;
+    if (log && std::getline(log, first) && !first.empty())
+        o << "<p>No views: " << html_escape(first)
+          << " (<a href=\"views.log\">views.log</a>).</p>\n";
+    else
+        o << "<p>No views: <code>sabo run --plots</code> renders the particles where ParaView's "
+             "pvpython and xvfb-run are installed (Debian: python3-paraview, xvfb).</p>\n";
+}
+
 } // namespace
 
 std::string report_html(const toml::table& s, const std::filesystem::path& dir) {
@@ -118,6 +163,8 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
       << ".status-completed { color: #1a7f37; } .status-failed { color: #c62828; }\n"
       << ".status-interrupted { color: #b26a00; }\n"
       << "img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }\n"
+      << ".views { display: flex; flex-wrap: wrap; gap: 0.5em; }\n"
+      << ".views figure { margin: 0; flex: 1 1 30%; min-width: 280px; }\n"
       << "pre { background: #f6f8fa; padding: 1em; overflow-x: auto; }\n"
       << "</style>\n</head>\n<body>\n";
     o << "<h1>sabo run: " << html_escape(name) << "</h1>\n";
@@ -178,6 +225,9 @@ std::string report_html(const toml::table& s, const std::filesystem::path& dir) 
     for (const auto& p : pngs)
         o << "<figure><img src=\"plots/" << html_escape(p) << "\" alt=\"" << html_escape(p)
           << "\"><figcaption>" << html_escape(p) << "</figcaption></figure>\n";
+
+    o << "<h2 id=\"views\">Views</h2>\n";
+    views(dir, o);
 
     o << "<h2 id=\"metrics\">Metrics</h2>\n<table>\n";
     if (const auto* m = s.get("metrics"))

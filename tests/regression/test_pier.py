@@ -2,17 +2,23 @@
 the pier; at alpha = 0.4 bonds break after the debris arrives and the pier comes apart (its
 lower joint loses all its bonds and the bottom block, which takes the impact, is pushed out from
 under the two above); at alpha = 1 no bond breaks and the blocks move as one (the pier slides on
-its frictionless floor). Also the metrics the case reports and the plots of `--plots`."""
+its frictionless floor). Also the metrics the case reports, the plots of `--plots` and its
+rendered views (ParaView) of both runs in report.html, looked at in headless Chromium."""
 import csv
 import os
+import shutil
+import subprocess
+
+import numpy as np
+from matplotlib import image
 
 from common import Checks, case, out_dir, run_concurrently, run_json
 
 c = Checks()
 dirs = {a: out_dir(f"pier_alpha{a}") for a in ("0.4", "1.0")}
 codes = run_concurrently([["run", case("pier", "coarse.toml"), "--out", dirs[a], "--quiet",
-                           "--threads", "1", "--set", f"bonds.alpha={a}"]
-                          + (["--plots"] if a == "0.4" else []) for a in dirs])
+                           "--threads", "1", "--set", f"bonds.alpha={a}", "--plots"]
+                          for a in dirs])
 c.check(codes == [0, 0], f"both runs completed (exit codes {codes})")
 dp, face = 0.05, 2.7  # the pier's impacted face is 2.7 m from the upstream wall
 m = {a: run_json(d)["metrics"] for a, d in dirs.items()}
@@ -90,4 +96,55 @@ for name in ("most_moved_block.png", "structure_force.png", "bonds.png", "probes
         img = mpimg.imread(path)
         ok = img.shape[0] > 100 and float(img.std()) > 0.01
     c.check(ok, f"--plots wrote {name}, not blank")
+
+# The views (open_in_paraview.py --views through pvpython): at the front's arrival, the peak
+# force and the end, in each run. Not blank: particles cover part of the white frame in many
+# colours (the speed and block colour maps, grey walls). The two runs' views differ (another
+# alpha, another flow after the break). Hiding the particles in open_in_paraview.py's frames
+# made the not-blank checks fail (0 % drawn).
+def ink(path):
+    img = image.imread(path)[..., :3]
+    drawn = float((img.min(axis=2) < 0.9).mean())
+    colours = len(np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0))
+    return img, drawn, colours
+
+
+views = {}
+for a, d in dirs.items():
+    for name in ("arrival", "peak", "end"):
+        path = os.path.join(d, "views", name + ".png")
+        if not os.path.exists(path):
+            c.check(False, f"alpha {a}: views/{name}.png ({open(os.path.join(d, 'views.log')).read()[-300:]})")
+            continue
+        img, drawn, colours = ink(path)
+        views[a, name] = img
+        c.check(drawn > 0.02 and colours > 50,
+                f"alpha {a}: view '{name}' not blank ({100 * drawn:.1f} % drawn, {colours} colours)")
+for name in ("peak", "end"):
+    if ("0.4", name) in views and ("1.0", name) in views:
+        diff = float((np.abs(views["0.4", name] - views["1.0", name]).max(axis=2) > 0.1).mean())
+        c.check(diff > 1e-4, f"the '{name}' views of alpha 0.4 and 1 differ ({100 * diff:.3f} % of the pixels)")
+html = open(os.path.join(dirs["0.4"], "report.html")).read()
+c.check(all(f'src="views/{n}.png"' in html for n in ("arrival", "peak", "end")),
+        "report.html shows the three views")
+# In a real browser: the report's screenshot, against the same page with the views' images
+# taken out; the views add saturated pixels (the colour maps) where the page shows them (the
+# coarse pier's report: about 4,800 of them at 1200 px wide; its plots alone about 12,000).
+chromium = shutil.which("chromium")
+c.check(chromium is not None, "chromium is installed")
+if chromium:
+    d = dirs["0.4"]
+    bare = os.path.join(d, "report_without_views.html")
+    open(bare, "w").write(html.replace('src="views/', 'src="none/'))
+    sat = {}
+    for page in ("report.html", "report_without_views.html"):
+        shot = os.path.join(d, page + ".png")
+        subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                        f"--screenshot={shot}", "--window-size=1200,6000",
+                        "file://" + os.path.join(d, page)], capture_output=True, timeout=300)
+        if os.path.exists(shot):
+            img = image.imread(shot)[..., :3]
+            sat[page] = int(((img.max(axis=2) - img.min(axis=2)) > 0.47).sum())
+    c.check(len(sat) == 2 and sat["report.html"] - sat["report_without_views.html"] > 2000,
+            f"headless chromium shows the views: {sat}")
 c.done()
