@@ -58,6 +58,16 @@ c.check([r["value"] for r in rows] == ["0.3", "1"] and all(r["metric"] == "0" fo
         f"--values: {len(rows)} runs at alpha 0.3 and 1, no break within 0.02 s")
 
 values_rows = rows
+# With --plots each run renders its views: sweep.html shows each run's end view, side by side.
+d = out_dir("sweep_views")
+p = run(["sweep", case("bonded_column", "cantilever.toml"), "--param", "bonds.alpha",
+         "--values", "0.3,1.0", "--criterion", "broken_bonds > 0", "--out", d, "--plots",
+         "--set", "case.end_time=0.02"])
+html = open(os.path.join(d, "sweep.html")).read()
+ends = re.findall(r'<img src="(run_\d+)/views/end.png"', html)
+c.check(ends == ["run_000", "run_001"] and
+        all(os.path.getsize(os.path.join(d, r, "views", "end.png")) > 5000 for r in ends),
+        f"--plots: sweep.html shows the runs' end views side by side ({ends})")
 
 # --jobs 2: the same runs, two at a time (the second starts before the first ends), each with
 # the cores divided by the jobs. Starting one run at a time despite --jobs made this fail.
