@@ -290,7 +290,6 @@ private:
         }
     }
 
-    /// With --dry-run: what the first batch would run (the job script with --launcher slurm).
     /// A command line as bash would read it back.
     static std::string shell_line(const std::vector<std::string>& args) {
         std::string line;
@@ -302,6 +301,7 @@ private:
         return line;
     }
 
+    /// With --dry-run: what the first batch would run (the job script with --launcher slurm).
     void print_dry_run(const std::vector<Row>& b, const std::vector<std::size_t>& todo) const {
         if (o_.launcher == "slurm") {
             std::vector<slurm::Task> tasks;
@@ -320,8 +320,9 @@ private:
             std::printf("%s\n", shell_line(run_args(b[i])).c_str());
     }
 
-    /// Under Slurm each task asks for its run's threads (--threads, default 1).
-    int slurm_cpus() const { return threads_ > 0 ? threads_ : 1; }
+    /// Under Slurm each task asks for its run's threads (--threads, default 1: the cores of
+    /// this login node say nothing of the compute nodes').
+    int slurm_cpus() const { return o_.threads > 0 ? o_.threads : 1; }
 
     static std::string status_of(const std::string& dir) {
         try {
