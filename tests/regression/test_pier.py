@@ -18,7 +18,7 @@ c = Checks()
 dirs = {a: out_dir(f"pier_alpha{a}") for a in ("0.4", "1.0")}
 codes = run_concurrently([["run", case("pier", "coarse.toml"), "--out", dirs[a], "--quiet",
                            "--threads", "1", "--set", f"bonds.alpha={a}", "--plots"]
-                          for a in dirs])
+                          + (["--movie"] if a == "1.0" else []) for a in dirs])
 c.check(codes == [0, 0], f"both runs completed (exit codes {codes})")
 dp, face = 0.05, 2.7  # the pier's impacted face is 2.7 m from the upstream wall
 m = {a: run_json(d)["metrics"] for a, d in dirs.items()}
@@ -124,6 +124,13 @@ for name in ("peak", "end"):
     if ("0.4", name) in views and ("1.0", name) in views:
         diff = float((np.abs(views["0.4", name] - views["1.0", name]).max(axis=2) > 0.1).mean())
         c.check(diff > 1e-4, f"the '{name}' views of alpha 0.4 and 1 differ ({100 * diff:.3f} % of the pixels)")
+# --movie: every snapshot as a frame of movie.gif, which the report links.
+from PIL import Image
+gif = os.path.join(dirs["1.0"], "movie.gif")
+snaps = len([f for f in os.listdir(dirs["1.0"]) if f.startswith("particles_") and f.endswith(".h5")])
+frames = Image.open(gif).n_frames if os.path.exists(gif) else 0
+c.check(frames == snaps and snaps > 10 and 'href="movie.gif"' in open(os.path.join(dirs["1.0"], "report.html")).read(),
+        f"--movie: movie.gif of {frames} frames for {snaps} snapshots, linked from report.html")
 html = open(os.path.join(dirs["0.4"], "report.html")).read()
 c.check(all(f'src="views/{n}.png"' in html for n in ("arrival", "peak", "end")),
         "report.html shows the three views")

@@ -2,9 +2,10 @@
 the test writes a minimal slurm.conf, starts slurmctld and slurmd on this machine (munged too
 where none runs), and stops what it started by pid. A three-value sweep and a bisection of the
 cantilever column run through it give the sweep.csv and the run.json metrics of the same sweeps
-run locally; a failing task is reported with its Slurm state and log, and stops the sweep;
+run locally; a failing task is submitted again with --retries 1, then reported with its Slurm
+state and log, and stops the sweep;
 --dry-run prints the job script and writes nothing. Taking each task's state from the wrong
-array index made the failure check fail."""
+array index made the failure check fail; never retrying made the --retries check fail."""
 import csv
 import json
 import os
@@ -117,11 +118,14 @@ PartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP
                 f"{what}: {len(table(remote))} runs in {jobs} sbatch array job(s), sweep.csv and "
                 f"every run.json's metrics as run locally")
 
-    q = sweep(["--values", "0.3,-5", "--set", "case.end_time=0.02"], os.path.join(d, "failing"), True)
+    q = sweep(["--values", "0.3,-5", "--set", "case.end_time=0.02", "--retries", "1"],
+              os.path.join(d, "failing"), True)
     log = os.path.join(d, "failing", "run_001", "sweep_run.log")
     c.check(q.returncode != 0 and "run 1 (bonds.alpha = -5) failed under Slurm (JobState FAILED"
             in q.stderr and log in q.stderr and os.path.exists(log),
             f"a failing task: {q.stderr.strip().splitlines()[-1][:200]}")
+    c.check("retrying 1 run under Slurm" in q.stderr and q.stderr.count("Slurm job ") == 2,
+            f"--retries 1: the failed task submitted once more ({q.stderr.count('Slurm job ')} jobs)")
 
     dry = os.path.join(d, "dry")
     q = sweep(["--values", "0.3,0.5,1.0", "--dry-run", "--sbatch", "--time=00:05:00"], dry, True)
