@@ -235,7 +235,7 @@ private:
             if (rc == 0) {
                 finish(r);
             } else {
-                r.status = unfinished_status(r.dir);
+                r.status = status_of(r.dir);
                 if (failed.row < 0 && !g_stop)
                     failed = {static_cast<int>(&r - b.data()), "exited with " + std::to_string(rc)};
             }
@@ -263,11 +263,11 @@ private:
             std::vector<std::size_t> again;
             for (std::size_t k = 0; k < todo.size(); ++k) {
                 Row& r = b[todo[k]];
-                if (status_of_dir(r.dir) == "completed") {
+                if (status_of(r.dir) == "completed") {
                     finish(r);
                     continue;
                 }
-                r.status = unfinished_status(r.dir);
+                r.status = status_of(r.dir);
                 const std::string why =
                     "failed under Slurm (JobState " + states[k].state +
                     (states[k].exit_code.empty() ? std::string()
@@ -324,6 +324,8 @@ private:
     /// this login node say nothing of the compute nodes').
     int slurm_cpus() const { return o_.threads > 0 ? o_.threads : 1; }
 
+    /// run.json's status in dir: completed, failed or interrupted; "failed" where run.json is
+    /// missing or unreadable (a run that did not get as far as writing it).
     static std::string status_of(const std::string& dir) {
         try {
             const auto j =
@@ -364,16 +366,6 @@ private:
             << nlohmann::json{{"param", o_.param}, {"value", fmt(r.value)}}.dump() << "\n";
     }
 
-    /// run.json's status of a run that did not exit cleanly ("failed" without one).
-    static std::string unfinished_status(const std::string& dir) {
-        return std::filesystem::exists(std::filesystem::path(dir) / "run.json") ? status_of(dir)
-                                                                                : "failed";
-    }
-    static std::string status_of_dir(const std::string& dir) {
-        return std::filesystem::exists(std::filesystem::path(dir) / "run.json") ? status_of(dir)
-                                                                                : "";
-    }
-
     /// With --resume: a run of this number that finished (run.json "completed") is taken as it
     /// is; one of another value means another sweep's plan.
     bool reuse(Row& r) {
@@ -390,7 +382,7 @@ private:
             throw Error("sweep: " + r.dir + " was run with " + o_.param + " = " + value +
                         ", but this sweep's run " + std::to_string(r.run) + " is " + o_.param +
                         " = " + fmt(r.value) + ": not the sweep that made " + out_.string());
-        if (!std::filesystem::exists(dir / "run.json") || status_of(r.dir) != "completed")
+        if (status_of(r.dir) != "completed")
             return false;
         finish(r, false);
         log::info("sweep: run {}: {} = {}: {} = {} (reused)", r.run, o_.param, fmt(r.value),
@@ -411,14 +403,10 @@ private:
     void write_table() const {
         std::ofstream table(out_ / "sweep.csv");
         table << "run,value,metric,criterion,status,out\n";
-        std::vector<const Row*> order;
+        // rows_ is in run order: each batch numbers its runs after the rows before it.
         for (const Row& r : rows_)
-            order.push_back(&r);
-        std::sort(order.begin(), order.end(),
-                  [](const Row* a, const Row* b) { return a->run < b->run; });
-        for (const Row* r : order)
-            table << r->run << "," << fmt(r->value) << "," << fmt(r->metric) << ","
-                  << (r->meets ? 1 : 0) << "," << r->status << "," << r->dir << "\n";
+            table << r.run << "," << fmt(r.value) << "," << fmt(r.metric) << ","
+                  << (r.meets ? 1 : 0) << "," << r.status << "," << r.dir << "\n";
     }
 
     const SweepOptions& o_;
