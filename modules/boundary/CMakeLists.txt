@@ -1,1 +1,1 @@
-sabo_module(NAME boundary SOURCES boundary.cpp)
+sabo_module(NAME boundary SOURCES boundary.cpp mdbc.cpp)

@@ -1,5 +1,7 @@
-// The boundary module (PHYSICS.md §2): dynamic boundary particles (DBC) for tanks and boxes on
-// the dp lattice, with a configurable number of layers, and the boundary density clamp >= rho0.
+// The boundary module (PHYSICS.md §2): dynamic boundary particles (DBC) for tanks, boxes,
+// meshes and terrain on the dp lattice, with a configurable number of layers, the boundary
+// density clamp >= rho0, and the modified DBC (mDBC: boundary/mdbc.hpp) as an option.
+#include "boundary/mdbc.hpp"
 #include "boundary/wall_geometry.hpp"
 #include "core/log.hpp"
 #include "io/ascii_grid.hpp"
@@ -57,6 +59,23 @@ public:
         const int layers = static_cast<int>(b.integer("layers", kLayers, 2));
         dp_ = sim.param("dp");
         rho0_ = sim.param("rho0");
+        // The wall particles' density [PHYSICS.md §2]: "dbc" integrates it from the continuity
+        // equation; "mdbc" extrapolates it from a ghost node mirrored into the fluid.
+        mdbc_ = b.choice("condition", {"dbc", "mdbc"}, "dbc") == "mdbc";
+        sim_ = &sim;
+        if (mdbc_) {
+            sim.shared<WallGeometry>("walls").density_set = true;
+            mdbc_params_.kernel = WendlandC2(sim.param("h"));
+            mdbc_params_.mass = sim.param("mass");
+            mdbc_params_.rho0 = rho0_;
+            mdbc_params_.eos_B = sim.param("eos_B");
+            mdbc_params_.eos_gamma = sim.param("eos_gamma");
+            mdbc_params_.det_min = b.number(
+                "mdbc_det_min",
+                Range::gt(0).le(1).because("the corrected matrix's determinant below which a ghost "
+                                           "takes the Shepard value; 1 with a full support"),
+                kMdbcDetMin);
+        }
         periodic_ = sim.domain().periodic;
         domain_lo_ = sim.domain().lo;
         static const std::vector<std::string> kFaces = {"x-", "x+", "y-", "y+", "z-", "z+"};
@@ -116,6 +135,7 @@ public:
     void declare(Declarations& d) override {
         rho_ = sph_fields::rho(d);
         kind_ = d.store().kind_field();
+        pos_ = d.store().position_field();
         // The wall's surface normal at each boundary particle (towards the fluid side), for
         // contacts against the wall's surface (blocks). Set at creation from the shape: a unit
         // normal on a face, the sum of the faces' unit normals on an edge or corner. Stored
@@ -126,6 +146,27 @@ public:
                                           .on_demand = true});
         // DBC density clamp of every solid particle that carries a continuity density: walls
         // and the particles of rigid blocks (PHYSICS.md §2, §4).
+        if (mdbc_) {
+            // x_g - x_b, the ghost node's offset from its wall particle, set at creation from
+            // the wall's geometry.
+            ghost_ = d.field(
+                "wall_ghost",
+                {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
+            pressure_ = sph_fields::pressure(d);
+            drho_ = sph_fields::drho(d);
+            // Before the stage's forces, in both stages: the predictor's pressure is the one the
+            // last step ended with for the fluid, and this node's for the walls; in the
+            // corrector sph.eos follows and gives the walls the same pressure again.
+            d.node("mdbc", stage::kEos - 1)
+                .reads(struct_res("cell_list"))
+                .reads(field_res("position"))
+                .reads(field_res("kind"))
+                .reads(field_res("wall_ghost"))
+                .writes(field_res("rho"))
+                .writes(field_res("pressure"))
+                .writes(field_res("drho"))
+                .body = [this](NodeContext& c) { mdbc(c); };
+        }
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
             [this](NodeContext& c) {
                 auto kind = c.read<std::uint8_t>(kind_);
@@ -140,6 +181,40 @@ public:
                                               rho[i] = r0;
                                   });
             };
+    }
+
+    void initialize(Simulation&) override {
+        if (mdbc_)
+            log::warn("boundary: condition mdbc (wall density from ghost nodes mirrored into the "
+                      "fluid, first-order corrected; Shepard below |det| {:.3g}) is experimental: "
+                      "fluid can pass between wall particles at edges, corners and impacts "
+                      "(README, \"Walls: DBC and mDBC\")",
+                      mdbc_params_.det_min);
+    }
+
+    void report(const Simulation&, toml::table& m) override {
+        if (!mdbc_)
+            return;
+        const auto total = double(mdbc_count_[0] + mdbc_count_[1]);
+        m.insert("mdbc",
+                 toml::table{{"corrected", std::int64_t(mdbc_count_[0])},
+                             {"shepard", std::int64_t(mdbc_count_[1])},
+                             {"shepard_fraction", total > 0 ? double(mdbc_count_[1]) / total : 0.0},
+                             {"det_min", mdbc_params_.det_min}});
+    }
+    void save_state(const Simulation&, StateWriter& w) const override {
+        if (mdbc_) {
+            w.put("mdbc_corrected", double(mdbc_count_[0]));
+            w.put("mdbc_shepard", double(mdbc_count_[1]));
+        }
+    }
+    void load_state(Simulation&, const StateReader& r) override {
+        if (!mdbc_)
+            return;
+        double a = 0, b = 0;
+        r.get("mdbc_corrected", a);
+        r.get("mdbc_shepard", b);
+        mdbc_count_ = {std::uint64_t(a), std::uint64_t(b)};
     }
 
     /// Before any particle: every wall particle inside the domain, and where each terrain
@@ -248,10 +323,17 @@ public:
                     const long k1 = static_cast<long>(std::floor((*zs - d.lo[2]) / dp_ - 0.5));
                     const long k0 =
                         static_cast<long>(std::floor((*zs - depth - d.lo[2]) / dp_ - 0.5)) + 1;
+                    // The ghost (mDBC): mirrored across the plane of the terrain's slope
+                    // through the column's surface, half a step above its top particle (where
+                    // the fluid's lattice begins).
+                    const long top = std::min(k1, n[2] - 1);
+                    const Vec3d up = Vec3d(-g->first, -g->second, 1.0).normalized();
+                    const double surface = d.lo[2] + double(top + 1) * dp_;
                     bool any = false;
-                    for (long k = std::max(k0, 0L); k <= std::min(k1, n[2] - 1); ++k) {
+                    for (long k = std::max(k0, 0L); k <= top; ++k) {
                         cells.insert({i, j, k});
-                        add(sim, Vec3d(x, y, d.lo[2] + (k + 0.5) * dp_), Vec3d::UnitZ());
+                        const double z = d.lo[2] + (k + 0.5) * dp_;
+                        add(sim, Vec3d(x, y, z), Vec3d::UnitZ(), 2 * (surface - z) * up[2] * up);
                         any = true;
                     }
                     columns += any;
@@ -349,6 +431,17 @@ public:
     }
 
 private:
+    /// boundary.mdbc: every wall particle's density, pressure and (zero) density rate from its
+    /// ghost node (boundary/mdbc.hpp).
+    void mdbc(NodeContext& c) {
+        const auto n =
+            mdbc_walls(c.read(sim_->cell_list()), c.read<Vec3d>(pos_), c.read<std::uint8_t>(kind_),
+                       c.read<Vec3f>(ghost_), c.write<float>(rho_), c.write<float>(pressure_),
+                       c.write<float>(drho_), mdbc_params_);
+        mdbc_count_[0] += n[0];
+        mdbc_count_[1] += n[1];
+    }
+
     /// The domain's lattice columns (as make_terrains() walks them) where the terrain has no
     /// surface: outside its grid, or next to a NODATA cell. None covered is an error; NODATA
     /// holes are a warning with where they are (fluid above them falls through the terrain to
@@ -450,9 +543,16 @@ private:
                         continue;
                     // Towards the inside across every face the point lies beyond, and out of
                     // the open end of a wall (the top of a side wall of an open tank): a block
-                    // can land there. A periodic axis has no ends.
-                    Vec3d nrm = Vec3d::Zero();
+                    // can land there. A periodic axis has no ends. The ghost: the point
+                    // mirrored across each face it lies beyond (across an edge or a corner, the
+                    // image through it).
+                    const Vec3d x = point(s, n, i, j, k);
+                    Vec3d nrm = Vec3d::Zero(), ghost = Vec3d::Zero();
                     for (int a = 0; a < 3; ++a) {
+                        if (idx[a] < 0)
+                            ghost[a] = 2 * (s.lo[a] - x[a]);
+                        else if (idx[a] >= n[a])
+                            ghost[a] = 2 * (s.hi[a] - x[a]);
                         nrm[a] = idx[a] < 0 ? 1.0 : idx[a] >= n[a] ? -1.0 : 0.0;
                         if (periodic_[a])
                             continue;
@@ -461,17 +561,23 @@ private:
                         if (idx[a] == 0 && !s.faces[2 * a])
                             nrm[a] -= 1.0;
                     }
-                    add(sim, point(s, n, i, j, k), nrm);
+                    // Under an obstacle standing on the floor the mirror lies in the obstacle.
+                    if (mdbc_ && solid(x + ghost, 0.0))
+                        ghost = nearest_open_ghost(x);
+                    add(sim, x, nrm, ghost);
                 }
     }
 
     /// nrm: the sum of the unit normals of the faces the particle belongs to (components -1, 0,
     /// 1): a unit vector on a face, length sqrt 2 or sqrt 3 on an edge or corner (the contact
     /// law reads it that way, modules/blocks/contact.hpp).
-    void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm) {
+    /// ghost: x_g - x, the particle's mirror image across the wall's surface (mDBC only).
+    void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm, const Vec3d& ghost) {
         const Index p = sim.store().add(Kind::boundary, x);
         if (sim.store().field(normal_).stored())
             sim.store().get<Vec3f>(normal_)[p] = nrm.cast<float>();
+        if (mdbc_)
+            sim.store().get<Vec3f>(ghost_)[p] = ghost.cast<float>();
     }
 
     /// Lattice points inside the box; with layers > 0 only those within `layers` of its surface.
@@ -496,8 +602,74 @@ private:
                             (idx[a] == dmin ? -1.0 : 0.0) + (n[a] - 1 - idx[a] == dmin ? 1.0 : 0.0);
                     if (nrm.squaredNorm() == 0)
                         nrm = Vec3d::UnitZ(); // a box one particle thick on every axis
-                    add(sim, point(s, n, i, j, k), nrm);
+                    const Vec3d x = point(s, n, i, j, k);
+                    add(sim, x, nrm, mdbc_ ? box_ghost(s, n, idx, x) : Vec3d::Zero());
                 }
+    }
+
+    /// The ghost of a box's particle at lattice index idx (position x): mirrored across its
+    /// nearest face that the fluid can reach, or across two or three of them at once where they
+    /// are equally near (an edge, a corner). A face that rests on another wall (a box standing
+    /// on a tank's floor: the mirror point lies in the floor) faces no fluid and is passed over;
+    /// no face left gives no ghost (the wall takes rho0).
+    Vec3d box_ghost(const Shape& s, const std::array<long, 3>& n, const long (&idx)[3],
+                    const Vec3d& x) const {
+        struct Face {
+            long steps;
+            int axis;
+            double to; ///< the mirror offset along the axis
+        };
+        std::array<Face, 6> faces;
+        for (int a = 0; a < 3; ++a) {
+            faces[2 * a] = {idx[a], a, 2 * (s.lo[a] - x[a])};
+            faces[2 * a + 1] = {n[a] - 1 - idx[a], a, 2 * (s.hi[a] - x[a])};
+        }
+        long best = std::numeric_limits<long>::max();
+        std::array<bool, 6> open{};
+        for (int f = 0; f < 6; ++f) {
+            Vec3d m = x;
+            m[faces[f].axis] += faces[f].to;
+            open[f] = !solid(m, 0.0);
+            if (open[f])
+                best = std::min(best, faces[f].steps);
+        }
+        Vec3d ghost = Vec3d::Zero();
+        for (int f = 0; f < 6; ++f)
+            if (open[f] && faces[f].steps == best && ghost[faces[f].axis] == 0)
+                ghost[faces[f].axis] = faces[f].to;
+        // Through an edge or a corner the combined mirror must also be fluid side.
+        if (ghost == Vec3d::Zero() || solid(x + ghost, 0.0))
+            return nearest_open_ghost(x);
+        return ghost;
+    }
+
+    /// The ghost of a wall particle whose mirror across its own faces lies in another wall (a
+    /// tank's floor under an obstacle's edge, an obstacle's base against the floor): towards the
+    /// nearest fluid-side points of the dp lattice around it (the mean of those equally near),
+    /// mirrored across the interface half a step before them. Nothing fluid-side within three
+    /// steps gives no ghost (the wall takes rho0: no fluid reaches it either).
+    Vec3d nearest_open_ghost(const Vec3d& x) const {
+        constexpr int R = 3;
+        long best = std::numeric_limits<long>::max();
+        Vec3d sum = Vec3d::Zero();
+        for (int k = -R; k <= R; ++k)
+            for (int j = -R; j <= R; ++j)
+                for (int i = -R; i <= R; ++i) {
+                    const long d2 = long(i) * i + long(j) * j + long(k) * k;
+                    if (d2 == 0 || d2 > best)
+                        continue;
+                    if (solid(x + dp_ * Vec3d(i, j, k), 0.0))
+                        continue;
+                    if (d2 < best) {
+                        best = d2;
+                        sum.setZero();
+                    }
+                    sum += Vec3d(i, j, k);
+                }
+        if (sum == Vec3d::Zero())
+            return Vec3d::Zero();
+        const Vec3d dir = sum.normalized();
+        return 2 * (std::sqrt(double(best)) - 0.5) * dp_ * dir;
     }
 
     /// A mesh's particles: the domain's dp lattice (as terrain's) inside the surface; with
@@ -548,13 +720,19 @@ private:
                     const long near = *std::min_element(m.begin(), m.end());
                     if (s.layers > 0 && near > s.layers)
                         continue; // deeper than the shell
-                    Vec3d nrm = Vec3d::Zero();
-                    if (normals && near <= cap)
+                    Vec3d nrm = Vec3d::Zero(), ghost = Vec3d::Zero();
+                    if ((normals || mdbc_) && near <= cap)
                         for (int a = 0; a < 3; ++a)
                             nrm[a] =
                                 (m[2 * a + 1] == near ? 1.0 : 0.0) - (m[2 * a] == near ? 1.0 : 0.0);
+                    // The ghost: across the surface of the lattice's solid, which lies half a
+                    // step before the first outside point (near - 1/2 steps away), along each
+                    // direction in which that point is nearest. A point deeper than `cap` keeps
+                    // itself (no fluid reaches its ghost).
+                    if (near <= cap)
+                        ghost = (2 * (double(near) - 0.5) * dp_) * nrm;
                     add(sim, o + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5),
-                        nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ());
+                        nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ(), ghost);
                 }
         log::info("boundary: mesh '{}': {} particles ({})", s.where, sim.store().size() - before,
                   s.layers ? std::to_string(s.layers) + " layers" : std::string("solid"));
@@ -563,9 +741,14 @@ private:
     std::vector<Shape> shapes_;
     std::vector<Terrain> terrains_;
     double dp_ = 0, rho0_ = 1000;
+    // mDBC ([boundary] condition = "mdbc").
+    bool mdbc_ = false;
+    MdbcParams mdbc_params_;
+    std::array<std::uint64_t, 2> mdbc_count_{0, 0}; ///< ghost evaluations: corrected, Shepard
+    Simulation* sim_ = nullptr;
     std::array<bool, 3> periodic_{false, false, false};
     Vec3d domain_lo_ = Vec3d::Zero();
-    FieldId rho_ = 0, kind_ = 0, normal_ = 0;
+    FieldId rho_ = 0, kind_ = 0, normal_ = 0, pos_ = 0, ghost_ = 0, pressure_ = 0, drho_ = 0;
 };
 
 } // namespace

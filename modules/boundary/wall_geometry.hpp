@@ -24,6 +24,10 @@ struct WallGeometry {
     };
     /// Set in the owner's configure(), valid after it.
     std::vector<Wall> walls;
+    /// How the wall particles get their density: false, from the continuity equation (DBC,
+    /// the fluid force pass gives them a density rate); true, set by the boundary module at
+    /// each stage from the fluid beside them (mDBC): the force pass leaves them out.
+    bool density_set = false;
 
     /// The first wall that holds x, or nullptr.
     const Wall* find(const Vec3d& x, double clearance) const {

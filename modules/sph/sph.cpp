@@ -91,6 +91,8 @@ public:
         sim.set_param("h", p_.h);
         sim.set_param("c0", p_.c0);
         sim.set_param("rho0", p_.rho0);
+        sim.set_param("eos_B", p_.B);
+        sim.set_param("eos_gamma", p_.gamma);
         sim.set_param("mass", p_.mass);
         sim.set_param("gravity_norm", g);
         sim.set_param("alpha_h", p_.alpha_h);
@@ -101,6 +103,7 @@ public:
         sim.set_param("rho_max", rho_max_ * p_.rho0);
         sim.require_radius(kernel_.support());
         sim_ = &sim;
+        walls_ = &sim.shared<WallGeometry>("walls");
     }
 
     void declare(Declarations& d) override {
@@ -264,20 +267,10 @@ private:
     void eos(NodeContext& c) {
         auto rho = c.read<float>(rho_);
         auto p = c.write<float>(pressure_);
-        const double inv = 1.0 / p_.rho0;
-        const float B = static_cast<float>(p_.B);
-        const bool seven = p_.gamma == 7.0;
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rho.size(), 4096),
                           [&](const tbb::blocked_range<std::size_t>& r) {
-                              for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                                  const float x = static_cast<float>(rho[i] * inv);
-                                  if (seven) {
-                                      const float x2 = x * x, x3 = x2 * x;
-                                      p[i] = B * (x3 * x3 * x - 1.0f);
-                                  } else {
-                                      p[i] = tait_pressure(p_, rho[i]);
-                                  }
-                              }
+                              for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                  p[i] = eos_pressure(p_.B, p_.rho0, p_.gamma, rho[i]);
                           });
     }
 
@@ -293,8 +286,12 @@ private:
         std::span<float> drho, cv;
         Vec3f g;
         float support2;
+        bool walls_set; ///< mDBC: wall particles take no density rate (WallGeometry::density_set)
         using Acc = SphLanes;
-        bool active(Index i) const { return kind[i] != static_cast<std::uint8_t>(Kind::excluded); }
+        bool active(Index i) const {
+            return kind[i] != static_cast<std::uint8_t>(Kind::excluded) &&
+                   !(walls_set && kind[i] == static_cast<std::uint8_t>(Kind::boundary));
+        }
         bool fluid_only(Index i) const { return kind[i] != static_cast<std::uint8_t>(Kind::fluid); }
         /// Another module may ask the cell list for a radius beyond the kernel's 2h.
         float radius2() const { return support2; }
@@ -323,15 +320,11 @@ private:
     /// sph.forces: its pass (the engine runs it alone or sharing hbp.strain_rate's search).
     std::unique_ptr<PairPass> forces(NodeContext& c) {
         const auto vel = c.read<Vec3f>(velocity_);
-        return make_pass(ForceKernel{consts_,
-                      c.read<std::uint8_t>(kind_),
-                      reinterpret_cast<const float*>(vel.data()),
-                      c.read<float>(rho_).data(),
-                      c.read<float>(pressure_).data(),
-                      c.accum<Vec3f>(accel_),
-                      c.write<float>(drho_),
-                      c.write<float>(cv_),
-                                     p_.gravity.cast<float>(), support2()});
+        return make_pass(ForceKernel{
+            consts_, c.read<std::uint8_t>(kind_), reinterpret_cast<const float*>(vel.data()),
+            c.read<float>(rho_).data(), c.read<float>(pressure_).data(), c.accum<Vec3f>(accel_),
+            c.write<float>(drho_), c.write<float>(cv_), p_.gravity.cast<float>(), support2(),
+            walls_->density_set});
     }
 
     SphParams p_;
@@ -340,6 +333,7 @@ private:
     double rho_min_ = 0.7, rho_max_ = 1.3;
     std::vector<Fill> fills_;
     Simulation* sim_ = nullptr;
+    const WallGeometry* walls_ = nullptr; ///< the boundary module's (its density_set)
     FieldId velocity_ = 0, rho_ = 0, pressure_ = 0, accel_ = 0, drho_ = 0, cv_ = 0, kind_ = 0;
     std::size_t initial_fluid_ = 0;
     double max_speed_ = 0;

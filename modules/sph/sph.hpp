@@ -209,4 +209,16 @@ inline float tait_pressure(const SphParams& p, float rho) {
     return static_cast<float>(p.B * (std::pow(double(rho) / p.rho0, p.gamma) - 1.0));
 }
 
+/// The equation of state as the sph.eos node evaluates it: gamma = 7 by float powers, any other
+/// exponent by tait_pressure. B, rho0 and gamma are the run's parameters "eos_B", "rho0" and
+/// "eos_gamma" (a module that sets a density, as mDBC walls do, gives them the same pressure).
+inline float eos_pressure(double B, double rho0, double gamma, float rho) {
+    if (gamma == 7.0) {
+        const float x = static_cast<float>(rho * (1.0 / rho0));
+        const float x2 = x * x, x3 = x2 * x;
+        return static_cast<float>(B) * (x3 * x3 * x - 1.0f);
+    }
+    return static_cast<float>(B * (std::pow(double(rho) / rho0, gamma) - 1.0));
+}
+
 } // namespace sabo

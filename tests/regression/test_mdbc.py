@@ -1,0 +1,63 @@
+"""mDBC walls (boundary.condition = "mdbc", PHYSICS.md §2) on the still tank at dp 0.02
+(cases/still_tank/mdbc.toml), 1 s at rest:
+- the walls' density is what the method says: recomputed from the snapshot by an independent
+  implementation (mdbc_reference.py: double precision, every fluid particle, no cell list), it
+  matches sabo's to 0.01 kg/m^3 (why: beside the check); break tried: with the gradient term
+  left out of the extrapolation (rho_b = rho_g) the water leaks through the floor, 10 % of it
+  by 0.95 s, and the run stops;
+- the water stays at rest in the tank (max |v| < 2 % of sqrt(g H), nothing leaves), and the
+  first fluid layer sits at most 0.6 dp from the floor and the side walls (the issue's "no gap
+  larger than 0.6 dp"; 0.5 dp is the lattice's own spacing from a wall);
+- run.json reports how the walls' density was found (corrected or Shepard).
+The issue's 1 % bottom-pressure bound and the penetration of mDBC walls at edges are in
+test_mdbc_known.py (known_failure): README, "Walls: DBC and mDBC"."""
+import math
+
+import h5py
+import numpy as np
+
+from common import Checks, case, out_dir, run, run_json, series
+from mdbc_reference import wall_density
+
+c = Checks()
+d = out_dir("mdbc")
+run(["run", case("still_tank", "mdbc.toml"), "--out", d, "--quiet"])
+r = run_json(d)
+dp, H, g, rho0 = 0.02, 0.3, 9.81, 1000.0
+c.check(r["status"] == "completed", "ran to the end")
+m = r["metrics"].get("mdbc", {})
+c.check(m.get("corrected", 0) > 0 and 0 <= m.get("shepard_fraction", -1) < 0.5,
+        f"run.json's mdbc counts: {m}")
+
+with h5py.File(f"{d}/particles_{10:05d}.h5") as f:
+    kind = f["kind"][:]
+    x = f["position"][:]
+    v = f["velocity"][:]
+    rho = f["density"][:]
+idx, ref = wall_density(x, rho, kind, dp, rho0, lo=(0, 0, 0), hi=(0.2, 0.2, 0.4))
+diff = np.abs(rho[idx] - ref)
+# The snapshot's wall densities were computed at the start of the last step, from the fluid as
+# it stood then; the reference uses the fluid at the end of it. Over one step (dt 4e-4 s) the
+# water at rest moves by under 1e-5 m and its density by far less than 1e-3 kg/m^3; float
+# densities carry 6e-5 kg/m^3. 0.01 kg/m^3 allows both many times over, and is 1/60 of what
+# leaving out the gradient term changes (rho0 g dp / c0^2 = 0.67 kg/m^3 at the first layer).
+c.check(len(idx) > 500 and diff.max() < 0.01,
+        f"wall densities match the reference over {len(idx)} walls: largest difference "
+        f"{diff.max():.2e} kg/m^3 (bound 0.01)")
+
+fl = kind == 0
+vmax = np.linalg.norm(v[fl], axis=1).max()
+c.check(vmax < 0.02 * math.sqrt(g * H), f"max |v| = {vmax:.4g} m/s < 2 % of sqrt(gH)")
+xf = x[fl]
+inside = (xf[:, 0] > 0) & (xf[:, 0] < 0.2) & (xf[:, 1] > 0) & (xf[:, 1] < 0.2) & (xf[:, 2] > 0)
+c.check(bool(inside.all()) and r["excluded_particles"] == 0,
+        f"no particle left the tank ({int((~inside).sum())} outside, {r['excluded_particles']} excluded)")
+# The first layer: the particles nearer a wall than dp, their mean distance from it.
+for axis, name in ((2, "floor"), (0, "side wall x-"), (1, "side wall y-")):
+    first = xf[:, axis][xf[:, axis] < dp]
+    gap = first.mean() / dp
+    c.check(len(first) > 50 and gap <= 0.6, f"first layer {gap:.3f} dp from the {name} (at most 0.6)")
+s = series(f"{d}/probes.csv")
+print(f"bottom pressure probe {s['p_bottom_pressure_Pa'][-1]:.1f} Pa, rho0 g H {rho0 * g * H:.1f} Pa "
+      f"({100 * (s['p_bottom_pressure_Pa'][-1] / (rho0 * g * H) - 1):+.2f} %)")
+c.done()
