@@ -10,9 +10,9 @@ and mDBC"); `ctest -L known_failure -V` shows the figures.
    this check waits on.
 2. No fluid passes into the walls in the dam break (cases/dambreak/case.toml, dp 0.03): with
    DBC no particle is ever more than 0.3 dp inside a wall; with mDBC up to 227 are (from
-   0.6 s on), where the water is pressed into concave edges (the obstacle's base, the tank's
-   bottom edges): the extrapolated density has no memory of an approach, as DBC's integrated
-   one has. The still tank at dp 0.01 shows the same at rest: particles at its bottom edges
+   0.6 s on), where the water is pressed onto a wall (the obstacle's base first, later the open
+   floor where the splash falls back): the extrapolated density has no memory of an approach,
+   as DBC's integrated one has. The still tank at dp 0.01 shows the same at rest: particles at its bottom edges
    creep into the floor from 0.3 s on and leak by 0.7 s.
 """
 import glob
