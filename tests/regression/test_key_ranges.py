@@ -25,6 +25,7 @@ rheo_implicit = tank + '\n[fluid.rheology]\nmodel = "hbp"\nK = 1.0\nm = 100.0\nv
 bonded = open(case("bonded_column")).read()
 cantilever = open(os.path.join(ROOT, "cases", "bonded_column", "cantilever.toml")).read()
 dambreak = open(case("dambreak")).read()
+mdbc = open(case("still_tank", "mdbc.toml")).read()  # [boundary] condition = "mdbc"
 valley = open(os.path.join(ROOT, "cases", "valley", "coarse.toml")).read()
 shutil.copy(os.path.join(ROOT, "cases", "valley", "valley.asc"), tmp)  # the terrain it reads
 # The dam break with its obstacle as a mesh (a box as an ASCII STL, in tmp beside the case).
@@ -105,6 +106,7 @@ BAD = [
     (rheo_implicit, "[fluid.rheology]", "tolerance", "1.0", "in (0, 1)"),
     (rheo_implicit, "[fluid.rheology]", "max_iterations", "0", "in [1, 1e+06]"),
     (rheo, "[boundary]", "mu_base", "-0.1", ">= 0"),
+    (mdbc, "[boundary]", "mdbc_det_min", "0.0", "in (0, 1]"),
     (dambreak, "[boundary]", "layers", "0", "in [1, 20]"),
     (tank, "[[boundary.tank]]", "layers", "25", "in [1, 20]"),
     (dambreak, "[[boundary.box]]", "layers", "-1", "in [0, 20]"),
