@@ -70,6 +70,7 @@ public:
             mdbc_params_.rho0 = rho0_;
             mdbc_params_.eos_B = sim.param("eos_B");
             mdbc_params_.eos_gamma = sim.param("eos_gamma");
+            mdbc_params_.penetration = b.boolean("mdbc_penetration", true);
             mdbc_params_.det_min = b.number(
                 "mdbc_det_min",
                 Range::gt(0).le(1).because("the corrected matrix's determinant below which a ghost "
@@ -154,6 +155,7 @@ public:
                 {.type = FieldType::vec3f, .kinds = kind_bit(Kind::boundary), .state = true});
             pressure_ = sph_fields::pressure(d);
             drho_ = sph_fields::drho(d);
+            velocity_ = sph_fields::velocity(d);
             // Before the stage's forces, in both stages: the predictor's pressure is the one the
             // last step ended with for the fluid, and this node's for the walls; in the
             // corrector sph.eos follows and gives the walls the same pressure again.
@@ -165,6 +167,7 @@ public:
                 .writes(field_res("rho"))
                 .writes(field_res("pressure"))
                 .writes(field_res("drho"))
+                .writes(field_res("velocity"))
                 .body = [this](NodeContext& c) { mdbc(c); };
         }
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
@@ -437,7 +440,7 @@ private:
         const auto n =
             mdbc_walls(c.read(sim_->cell_list()), c.read<Vec3d>(pos_), c.read<std::uint8_t>(kind_),
                        c.read<Vec3f>(ghost_), c.write<float>(rho_), c.write<float>(pressure_),
-                       c.write<float>(drho_), mdbc_params_);
+                       c.write<float>(drho_), c.write<Vec3f>(velocity_), mdbc_params_);
         mdbc_count_[0] += n[0];
         mdbc_count_[1] += n[1];
     }
@@ -748,7 +751,8 @@ private:
     Simulation* sim_ = nullptr;
     std::array<bool, 3> periodic_{false, false, false};
     Vec3d domain_lo_ = Vec3d::Zero();
-    FieldId rho_ = 0, kind_ = 0, normal_ = 0, pos_ = 0, ghost_ = 0, pressure_ = 0, drho_ = 0;
+    FieldId rho_ = 0, kind_ = 0, normal_ = 0, pos_ = 0, ghost_ = 0, pressure_ = 0, drho_ = 0,
+            velocity_ = 0;
 };
 
 } // namespace

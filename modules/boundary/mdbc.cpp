@@ -12,7 +12,7 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                                         std::span<const std::uint8_t> kind,
                                         std::span<const Vec3f> ghost, std::span<float> rho,
                                         std::span<float> pressure, std::span<float> drho,
-                                        const MdbcParams& prm) {
+                                        std::span<Vec3f> vel, const MdbcParams& prm) {
     using namespace pair_loop_detail;
     const CellGrid& grid = cl.grid();
     const Domain& dom = grid.domain();
@@ -41,12 +41,14 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                     na = cl.fluid_near(gc) ? cl.adjacent(gc, adj) : 0;
                 }
                 MdbcSums sums;
+                Vec3d vsum = Vec3d::Zero(); // sum V W v: the fluid's velocity at the ghost
                 auto add = [&](NeighborBatch::Part& pt) {
                     for (int k = 0; k < pt.n; ++k) {
                         const Vec3d dx(pt.dx[k], pt.dy[k], pt.dz[k]);
                         const double rr = std::sqrt(double(pt.r2[k]));
-                        sums.add(dx, prm.kernel.w(rr), prm.kernel.grad_factor(rr),
-                                 prm.mass / double(rho[pt.j[k]]), prm.mass);
+                        const double w = prm.kernel.w(rr), vol = prm.mass / double(rho[pt.j[k]]);
+                        sums.add(dx, w, prm.kernel.grad_factor(rr), vol, prm.mass);
+                        vsum += (vol * w) * vel[pt.j[k]].cast<double>();
                     }
                     pt.n = 0;
                 };
@@ -69,6 +71,13 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                 rho[i] = static_cast<float>(d.rho);
                 pressure[i] = eos_pressure(prm.eos_B, prm.rho0, prm.eos_gamma, rho[i]);
                 drho[i] = 0.0f;
+                if (prm.penetration) {
+                    const Vec3d vb = d.how == MdbcHow::none
+                                         ? Vec3d::Zero()
+                                         : mdbc_wall_velocity(vsum / sums.a(0, 0),
+                                                              ghost[i].cast<double>());
+                    vel[i] = vb.cast<float>();
+                }
                 if (d.how != MdbcHow::none)
                     ++n[d.how == MdbcHow::shepard];
             }

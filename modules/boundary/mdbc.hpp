@@ -11,7 +11,8 @@
 // and then rho_b = rho_g + (x_b - x_g) . grad rho_g. Where the matrix is near singular (a ghost
 // with few fluid neighbours: a free surface, a thin film), the Shepard value
 // sum m W / sum V W stands in for rho_g and the gradient is dropped; with no fluid neighbour at
-// all the wall takes rho0. The wall's density is never below rho0 (the DBC clamp).
+// all the wall takes rho0. The wall's density is never below rho0 (the DBC clamp). With the
+// penetration control (mdbc_wall_velocity) a wall moves towards fluid that approaches it.
 //
 // Header-only, so that the unit tests evaluate exactly what the boundary module does.
 #pragma once
@@ -86,6 +87,22 @@ inline MdbcDensity mdbc_density(const MdbcSums& s, const Vec3d& to_wall, double 
     return d;
 }
 
+/// The penetration control's wall velocity: with u the fluid's velocity at the ghost and the
+/// ghost's offset from the wall (into the fluid), fluid approaching the wall (u . n < 0, n the
+/// unit offset) sees the wall move towards it at the mirrored normal speed, -(u . n) n, so that
+/// the pair's relative normal velocity doubles in the continuity and artificial-viscosity
+/// terms: the fluid's density, and with it the repulsion, build up twice as fast as against a
+/// wall at rest (the normal part of mDBC's no-slip mirror v_b = 2 v_wall - v_g). Fluid moving
+/// along or away from the wall sees it at rest.
+inline Vec3d mdbc_wall_velocity(const Vec3d& u, const Vec3d& to_ghost) {
+    const double len = to_ghost.norm();
+    if (!(len > 0))
+        return Vec3d::Zero();
+    const Vec3d n = to_ghost / len;
+    const double un = u.dot(n);
+    return un < 0 ? Vec3d(-un * n) : Vec3d::Zero();
+}
+
 class CellList;
 
 struct MdbcParams {
@@ -93,6 +110,7 @@ struct MdbcParams {
     double mass = 0, rho0 = 1000;
     double eos_B = 0, eos_gamma = 7; ///< the EOS of sph.eos (eos_pressure)
     double det_min = kMdbcDetMin;
+    bool penetration = true; ///< the walls' velocity from the approach (mdbc_wall_velocity)
 };
 
 /// The boundary.mdbc node's loop: for every wall particle (kind boundary) its ghost's sums over
@@ -105,6 +123,6 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                                         std::span<const std::uint8_t> kind,
                                         std::span<const Vec3f> ghost, std::span<float> rho,
                                         std::span<float> pressure, std::span<float> drho,
-                                        const MdbcParams& prm);
+                                        std::span<Vec3f> vel, const MdbcParams& prm);
 
 } // namespace sabo

@@ -8,9 +8,14 @@
 - the water stays at rest in the tank (max |v| < 2 % of sqrt(g H), nothing leaves), and the
   first fluid layer sits at most 0.6 dp from the floor and the side walls (the issue's "no gap
   larger than 0.6 dp"; 0.5 dp is the lattice's own spacing from a wall);
-- run.json reports how the walls' density was found (corrected or Shepard).
-The issue's 1 % bottom-pressure bound and the penetration of mDBC walls at edges are in
-test_mdbc_known.py (known_failure): README, "Walls: DBC and mDBC"."""
+- run.json reports how the walls' density was found (corrected or Shepard);
+- in the dam break (cases/dambreak/case.toml, dp 0.03, 1.5 s) no fluid particle is ever more
+  than 0.3 dp inside a wall, as with DBC. Break tried: without the penetration control
+  (boundary.mdbc_penetration = false) up to 227 are, and the check fails.
+The issue's 1 % bottom-pressure bound and the still tank at dp 0.01, whose water creeps into
+the floor at the bottom edges, are in test_mdbc_known.py (known_failure): README, "Walls: DBC
+and mDBC"."""
+import glob
 import math
 
 import h5py
@@ -60,4 +65,20 @@ for axis, name in ((2, "floor"), (0, "side wall x-"), (1, "side wall y-")):
 s = series(f"{d}/probes.csv")
 print(f"bottom pressure probe {s['p_bottom_pressure_Pa'][-1]:.1f} Pa, rho0 g H {rho0 * g * H:.1f} Pa "
       f"({100 * (s['p_bottom_pressure_Pa'][-1] / (rho0 * g * H) - 1):+.2f} %)")
+
+# The dam break: fluid more than 0.3 dp inside the tank's walls or the obstacle, in any snapshot.
+dp = 0.03
+d = out_dir("mdbc_dambreak")
+run(["run", case("dambreak"), "--out", d, "--quiet", "--set", "boundary.condition=mdbc"])
+worst = 0
+for fn in sorted(glob.glob(f"{d}/particles_*.h5")):
+    with h5py.File(fn) as f:
+        xf = f["position"][:][f["kind"][:] == 0]
+    e = 0.3 * dp
+    out_tank = ((xf[:, :2] < -e) | (xf[:, :2] > np.array([1.6, 0.67]) + e)).any(1) | (xf[:, 2] < -e)
+    in_obstacle = ((xf > np.array([0.9, 0.24, 0.0]) + e) & (xf < np.array([1.02, 0.36, 0.45]) - e)).all(1)
+    worst = max(worst, int((out_tank | in_obstacle).sum()))
+c.check(worst == 0 and run_json(d)["excluded_particles"] == 0,
+        f"dam break: at most {worst} fluid particles inside the walls in a snapshot, "
+        f"{run_json(d)['excluded_particles']} excluded (none allowed)")
 c.done()

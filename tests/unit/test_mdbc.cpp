@@ -99,3 +99,20 @@ TEST_CASE("mDBC: few neighbours fall back to Shepard, none to rho0, never below 
     CHECK(clamped.how == MdbcHow::corrected);
     CHECK(clamped.rho == rho0);
 }
+
+TEST_CASE("mDBC: the penetration control mirrors only an approach along the wall's normal") {
+    const Vec3d to_ghost(0, 0, 0.02); // a floor: the ghost above its wall particle
+    // Approaching at 1 m/s with 3 m/s along the floor: the wall rises at 1 m/s, nothing along.
+    const Vec3d v = mdbc_wall_velocity(Vec3d(3, 0, -1), to_ghost);
+    CHECK(v.x() == 0);
+    CHECK(v.y() == 0);
+    CHECK(v.z() == doctest::Approx(1.0).epsilon(1e-15));
+    // Receding or sliding: the wall stays at rest.
+    CHECK(mdbc_wall_velocity(Vec3d(3, 0, 1), to_ghost) == Vec3d::Zero());
+    CHECK(mdbc_wall_velocity(Vec3d(3, 0, 0), to_ghost) == Vec3d::Zero());
+    // An edge's diagonal ghost: the approach along the diagonal, mirrored along it.
+    const Vec3d e = mdbc_wall_velocity(Vec3d(-1, 0, -1), Vec3d(0.02, 0, 0.02));
+    CHECK(e.x() == doctest::Approx(1.0).epsilon(1e-12));
+    CHECK(e.z() == doctest::Approx(1.0).epsilon(1e-12));
+    CHECK(mdbc_wall_velocity(Vec3d(-1, 0, -1), Vec3d::Zero()) == Vec3d::Zero());
+}
