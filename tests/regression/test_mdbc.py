@@ -9,6 +9,7 @@
   first fluid layer sits at most 0.6 dp from the floor and the side walls (the issue's "no gap
   larger than 0.6 dp"; 0.5 dp is the lattice's own spacing from a wall);
 - run.json reports how the walls' density was found (corrected or Shepard);
+- the same bits for 1 and 2 threads and after a restart;
 - in the dam break (cases/dambreak/case.toml, dp 0.03, 1.5 s) no fluid particle is ever more
   than 0.3 dp inside a wall, as with DBC. Break tried: without the penetration control
   (boundary.mdbc_penetration = false) up to 227 are, and the check fails.
@@ -81,4 +82,27 @@ for fn in sorted(glob.glob(f"{d}/particles_*.h5")):
 c.check(worst == 0 and run_json(d)["excluded_particles"] == 0,
         f"dam break: at most {worst} fluid particles inside the walls in a snapshot, "
         f"{run_json(d)['excluded_particles']} excluded (none allowed)")
+
+# Determinism: the same bits on 1 and 2 threads, and after a restart (200 steps against 100 +
+# 100 from the checkpoint: the walls' densities, velocities and the node's counters with it).
+def last_snapshot(d):
+    with h5py.File(sorted(glob.glob(f"{d}/particles_*.h5"))[-1]) as f:
+        return {k: f[k][:] for k in f.keys() if isinstance(f[k], h5py.Dataset)}
+
+
+mdbc = case("still_tank", "mdbc.toml")
+runs = {}
+for name, args in (("t1", ["--threads", "1", "--steps", "200"]),
+                   ("t2", ["--threads", "2", "--steps", "200"]),
+                   ("half", ["--threads", "2", "--steps", "100"])):
+    runs[name] = out_dir(f"mdbc_{name}")
+    run(["run", mdbc, "--out", runs[name], "--quiet"] + args)
+resumed = out_dir("mdbc_resumed")
+run(["run", mdbc, "--resume", f"{runs['half']}/checkpoint.h5", "--out", resumed, "--quiet",
+     "--threads", "2", "--steps", "100"])
+a, b, r = last_snapshot(runs["t1"]), last_snapshot(runs["t2"]), last_snapshot(resumed)
+c.check(all(np.array_equal(a[k], b[k]) for k in a), "1 and 2 threads: the same bits")
+c.check(all(np.array_equal(b[k], r[k]) for k in b)
+        and run_json(resumed)["metrics"]["mdbc"] == run_json(runs["t2"])["metrics"]["mdbc"],
+        "restarted at step 100: the same bits and counts at step 200")
 c.done()
