@@ -34,6 +34,7 @@ SABO_CHECKED_DIR="$PWD/build-checked" SABO_TSAN_DIR="$PWD/build-tsan" \
 cd build
 # Left out here, to keep the suite within CI's time: tests labelled long (the valley's alpha
 # runs, the pier's threshold bisection; tens of minutes) and known_failure (an acceptance
-# criterion not met yet, with its figures in README.md "Validation status"; none at present).
+# criterion not met yet, kept running with its figures: mdbc_known, README.md "Walls: DBC and
+# mDBC").
 # In build/: `ctest -L long`, `ctest -L known_failure`.
 ctest --output-on-failure --timeout 1200 -LE 'known_failure|long'

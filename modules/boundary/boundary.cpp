@@ -145,8 +145,6 @@ public:
                                           .kinds = kind_bit(Kind::boundary),
                                           .state = true,
                                           .on_demand = true});
-        // DBC density clamp of every solid particle that carries a continuity density: walls
-        // and the particles of rigid blocks (PHYSICS.md §2, §4).
         if (mdbc_) {
             // x_g - x_b, the ghost node's offset from its wall particle, set at creation from
             // the wall's geometry.
@@ -170,6 +168,8 @@ public:
                 .writes(field_res("velocity"))
                 .body = [this](NodeContext& c) { mdbc(c); };
         }
+        // DBC density clamp of every solid particle that carries a continuity density: walls
+        // and the particles of rigid blocks (PHYSICS.md §2, §4).
         d.node("clamp", stage::kPost).reads(field_res("kind")).writes(field_res("rho")).body =
             [this](NodeContext& c) {
                 auto kind = c.read<std::uint8_t>(kind_);
@@ -190,7 +190,7 @@ public:
         if (mdbc_)
             log::warn("boundary: condition mdbc (wall density from ghost nodes mirrored into the "
                       "fluid, first-order corrected; Shepard below |det| {:.3g}) is experimental: "
-                      "fluid can pass between wall particles at edges, corners and impacts "
+                      "at rest, fluid at concave edges can creep into the walls at fine dp "
                       "(README, \"Walls: DBC and mDBC\")",
                       mdbc_params_.det_min);
     }
@@ -336,7 +336,10 @@ public:
                     for (long k = std::max(k0, 0L); k <= top; ++k) {
                         cells.insert({i, j, k});
                         const double z = d.lo[2] + (k + 0.5) * dp_;
-                        add(sim, Vec3d(x, y, z), Vec3d::UnitZ(), 2 * (surface - z) * up[2] * up);
+                        Vec3d ghost = 2 * (surface - z) * up[2] * up;
+                        if (mdbc_ && solid(Vec3d(x, y, z) + ghost, 0.0))
+                            ghost = nearest_open_ghost(Vec3d(x, y, z)); // under another wall
+                        add(sim, Vec3d(x, y, z), Vec3d::UnitZ(), ghost);
                         any = true;
                     }
                     columns += any;
@@ -734,8 +737,10 @@ private:
                     // itself (no fluid reaches its ghost).
                     if (near <= cap)
                         ghost = (2 * (double(near) - 0.5) * dp_) * nrm;
-                    add(sim, o + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5),
-                        nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ(), ghost);
+                    const Vec3d x = o + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5);
+                    if (mdbc_ && solid(x + ghost, 0.0))
+                        ghost = nearest_open_ghost(x); // a mirror in another wall
+                    add(sim, x, nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ(), ghost);
                 }
         log::info("boundary: mesh '{}': {} particles ({})", s.where, sim.store().size() - before,
                   s.layers ? std::to_string(s.layers) + " layers" : std::string("solid"));
