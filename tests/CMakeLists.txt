@@ -33,7 +33,7 @@ set(REG ${CMAKE_CURRENT_SOURCE_DIR}/regression)
 set(SABO_TEST_ENV "SABO=$<TARGET_FILE:sabo>;SABO_ROOT=${PROJECT_SOURCE_DIR};SABO_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/out;SABO_PLUGIN=$<TARGET_FILE:sabo_example_plugin>;SABO_FAULT_PLUGIN=$<TARGET_FILE:sabo_fault_plugin>")
 foreach(t bad_input key_ranges mesh_import readers overlap plugin_cli trace interrupt restart crash_safety unstable fuzz determinism mass_conservation still_tank poiseuille
     blocks_dem blocks_fluid bonds sweep slurm pier valley column_collapse valley_alpha pier_sweep level_probe
-    mdbc mdbc_known)
+    mdbc mdbc_known mdbc_fine)
   add_test(NAME ${t} COMMAND ${SABO_PYTHON} ${REG}/test_${t}.py)
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "${SABO_TEST_ENV}" TIMEOUT 900)
 endforeach()
@@ -73,6 +73,6 @@ if(SABO_PORTABLE_DIR)
     ENVIRONMENT "${SABO_TEST_ENV};SABO_PORTABLE=${SABO_PORTABLE_DIR}/sabo" TIMEOUT 900)
 endif()
 # Runs too long for CI's 20 minutes (README, "Tests and benchmark"): ctest -L long.
-set_tests_properties(valley_alpha pier_sweep PROPERTIES LABELS long TIMEOUT 3600)
+set_tests_properties(valley_alpha pier_sweep mdbc_fine PROPERTIES LABELS long TIMEOUT 3600)
 # What an issue asks and the code does not yet do, with its figures (ctest -L known_failure -V).
 set_tests_properties(mdbc_known PROPERTIES LABELS known_failure)

@@ -56,12 +56,19 @@ public:
         // Layers of wall particles: at least one; more than 20 only costs particles (the
         // kernel reaches 2 h = 3.5 dp into a wall at coefh 1).
         const Range kLayers = Range::ge(1).le(20);
-        const int layers = static_cast<int>(b.integer("layers", kLayers, 2));
         dp_ = sim.param("dp");
         rho0_ = sim.param("rho0");
         // The wall particles' density [PHYSICS.md §2]: "dbc" integrates it from the continuity
         // equation; "mdbc" extrapolates it from a ghost node mirrored into the fluid.
         mdbc_ = b.choice("condition", {"dbc", "mdbc"}, "dbc") == "mdbc";
+        // mDBC walls must hold the whole kernel of the fluid beside them (a particle half a step
+        // from the surface reaches 2h - dp/2 into the wall): with fewer layers the fluid's sums
+        // miss the rest, and with no density of their own to push back (as DBC walls have) the
+        // first fluid layer creeps into concave edges at rest. 3 layers at coefh 1. It is the
+        // default layer count with mDBC; a thinner wall is a warning.
+        mdbc_layers_ = static_cast<int>(std::ceil(2 * sim.param("h") / dp_ - 0.5 - 1e-9));
+        const int layers =
+            static_cast<int>(b.integer("layers", kLayers, mdbc_ ? std::max(2, mdbc_layers_) : 2));
         sim_ = &sim;
         if (mdbc_) {
             sim.shared<WallGeometry>("walls").density_set = true;
@@ -122,6 +129,20 @@ public:
             Terrain tr{AsciiGrid::load(t.file("file")), t.vec3("shift", Vec3d::Zero()),
                        static_cast<int>(t.integer("layers", kLayers, layers)), t.path(), t.where()};
             terrains_.push_back(std::move(tr));
+        }
+        if (mdbc_) {
+            auto thin = [&](const std::string& where, const std::string& line, int n) {
+                if (n > 0 && n < mdbc_layers_)
+                    log::warn("boundary: '{}' ({}) has {} layers of wall particles; mDBC walls "
+                              "need {} to hold the kernel's reach (2h = {:.3g} dp): fluid at rest "
+                              "creeps into thinner walls at concave edges (README, \"Walls: DBC "
+                              "and mDBC\")",
+                              where, line, n, mdbc_layers_, 2 * sim.param("h") / dp_);
+            };
+            for (const auto& sh : shapes_)
+                thin(sh.where, sh.line, sh.layers);
+            for (const auto& tr : terrains_)
+                thin(tr.where, tr.line, tr.layers);
         }
         // One entry per wall (shapes_ and terrains_ no longer change).
         auto& walls = sim.shared<WallGeometry>("walls").walls;
@@ -751,6 +772,7 @@ private:
     double dp_ = 0, rho0_ = 1000;
     // mDBC ([boundary] condition = "mdbc").
     bool mdbc_ = false;
+    int mdbc_layers_ = 3; ///< the layers that hold the kernel's reach
     MdbcParams mdbc_params_;
     std::array<std::uint64_t, 2> mdbc_count_{0, 0}; ///< ghost evaluations: corrected, Shepard
     Simulation* sim_ = nullptr;

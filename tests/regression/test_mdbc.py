@@ -70,7 +70,9 @@ print(f"bottom pressure probe {s['p_bottom_pressure_Pa'][-1]:.1f} Pa, rho0 g H {
 # The dam break: fluid more than 0.3 dp inside the tank's walls or the obstacle, in any snapshot.
 dp = 0.03
 d = out_dir("mdbc_dambreak")
-run(["run", case("dambreak"), "--out", d, "--quiet", "--set", "boundary.condition=mdbc"])
+# Three layers, as mDBC needs at coefh 1 (the case's own 2 are DBC's).
+run(["run", case("dambreak"), "--out", d, "--quiet", "--set", "boundary.condition=mdbc",
+     "--set", "boundary.layers=3", "--set", "boundary.box[0].layers=3"])
 worst = 0
 for fn in sorted(glob.glob(f"{d}/particles_*.h5")):
     with h5py.File(fn) as f:
