@@ -211,8 +211,7 @@ public:
         if (mdbc_)
             log::warn("boundary: condition mdbc (wall density from ghost nodes mirrored into the "
                       "fluid, first-order corrected; Shepard below |det| {:.3g}) is experimental: "
-                      "at rest, fluid at concave edges can creep into the walls at fine dp "
-                      "(README, \"Walls: DBC and mDBC\")",
+                      "README, \"Walls: DBC and mDBC\", says what it has been checked on",
                       mdbc_params_.det_min);
     }
 

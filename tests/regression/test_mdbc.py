@@ -12,10 +12,9 @@
 - the same bits for 1 and 2 threads and after a restart;
 - in the dam break (cases/dambreak/case.toml, dp 0.03, 1.5 s) no fluid particle is ever more
   than 0.3 dp inside a wall, as with DBC. Break tried: without the penetration control
-  (boundary.mdbc_penetration = false) up to 227 are, and the check fails.
-The issue's 1 % bottom-pressure bound and the still tank at dp 0.01, whose water creeps into
-the floor at the bottom edges, are in test_mdbc_known.py (known_failure): README, "Walls: DBC
-and mDBC"."""
+  (boundary.mdbc_penetration = false, 2 layers) up to 227 are, and the check fails.
+The issue's 1 % bottom-pressure bound at dp 0.02 is in test_mdbc_known.py (known_failure), the
+still tank at dp 0.01 in test_mdbc_fine.py (long): README, "Walls: DBC and mDBC"."""
 import glob
 import math
 
