@@ -356,10 +356,7 @@ public:
                     for (long k = std::max(k0, 0L); k <= top; ++k) {
                         cells.insert({i, j, k});
                         const double z = d.lo[2] + (k + 0.5) * dp_;
-                        Vec3d ghost = 2 * (surface - z) * up[2] * up;
-                        if (mdbc_ && solid(Vec3d(x, y, z) + ghost, 0.0))
-                            ghost = nearest_open_ghost(Vec3d(x, y, z)); // under another wall
-                        add(sim, Vec3d(x, y, z), Vec3d::UnitZ(), ghost);
+                        add(sim, Vec3d(x, y, z), Vec3d::UnitZ(), 2 * (surface - z) * up[2] * up);
                         any = true;
                     }
                     columns += any;
@@ -587,9 +584,6 @@ private:
                         if (idx[a] == 0 && !s.faces[2 * a])
                             nrm[a] -= 1.0;
                     }
-                    // Under an obstacle standing on the floor the mirror lies in the obstacle.
-                    if (mdbc_ && solid(x + ghost, 0.0))
-                        ghost = nearest_open_ghost(x);
                     add(sim, x, nrm, ghost);
                 }
     }
@@ -597,13 +591,19 @@ private:
     /// nrm: the sum of the unit normals of the faces the particle belongs to (components -1, 0,
     /// 1): a unit vector on a face, length sqrt 2 or sqrt 3 on an edge or corner (the contact
     /// law reads it that way, modules/blocks/contact.hpp).
-    /// ghost: x_g - x, the particle's mirror image across the wall's surface (mDBC only).
-    void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm, const Vec3d& ghost) {
+    /// ghost: x_g - x, the particle's mirror image across its shape's surface (mDBC only;
+    /// zero: none, a particle no fluid reaches). A mirror that lands in another wall (the floor
+    /// under an obstacle, an obstacle's base against the floor) gives way to the nearest
+    /// fluid-side points (nearest_open_ghost), for every shape alike.
+    void add(Simulation& sim, const Vec3d& x, const Vec3d& nrm, Vec3d ghost) {
         const Index p = sim.store().add(Kind::boundary, x);
         if (sim.store().field(normal_).stored())
             sim.store().get<Vec3f>(normal_)[p] = nrm.cast<float>();
-        if (mdbc_)
-            sim.store().get<Vec3f>(ghost_)[p] = ghost.cast<float>();
+        if (!mdbc_)
+            return;
+        if (ghost != Vec3d::Zero() && solid(x + ghost, 0.0))
+            ghost = nearest_open_ghost(x);
+        sim.store().get<Vec3f>(ghost_)[p] = ghost.cast<float>();
     }
 
     /// Lattice points inside the box; with layers > 0 only those within `layers` of its surface.
@@ -663,10 +663,9 @@ private:
         for (int f = 0; f < 6; ++f)
             if (open[f] && faces[f].steps == best && ghost[faces[f].axis] == 0)
                 ghost[faces[f].axis] = faces[f].to;
-        // Through an edge or a corner the combined mirror must also be fluid side.
-        if (ghost == Vec3d::Zero() || solid(x + ghost, 0.0))
-            return nearest_open_ghost(x);
-        return ghost;
+        // No open face: add() looks for the nearest fluid-side points (an edge's or a corner's
+        // combined mirror in another wall too).
+        return ghost == Vec3d::Zero() ? nearest_open_ghost(x) : ghost;
     }
 
     /// The ghost of a wall particle whose mirror across its own faces lies in another wall (a
@@ -758,8 +757,6 @@ private:
                     if (near <= cap)
                         ghost = (2 * (double(near) - 0.5) * dp_) * nrm;
                     const Vec3d x = o + dp_ * Vec3d(i + 0.5, j + 0.5, k + 0.5);
-                    if (mdbc_ && solid(x + ghost, 0.0))
-                        ghost = nearest_open_ghost(x); // a mirror in another wall
                     add(sim, x, nrm.squaredNorm() > 0 ? nrm : Vec3d::UnitZ(), ghost);
                 }
         log::info("boundary: mesh '{}': {} particles ({})", s.where, sim.store().size() - before,
