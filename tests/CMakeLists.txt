@@ -33,7 +33,7 @@ set(REG ${CMAKE_CURRENT_SOURCE_DIR}/regression)
 set(SABO_TEST_ENV "SABO=$<TARGET_FILE:sabo>;SABO_ROOT=${PROJECT_SOURCE_DIR};SABO_TEST_OUT=${CMAKE_CURRENT_BINARY_DIR}/out;SABO_PLUGIN=$<TARGET_FILE:sabo_example_plugin>;SABO_FAULT_PLUGIN=$<TARGET_FILE:sabo_fault_plugin>")
 foreach(t bad_input key_ranges mesh_import readers overlap plugin_cli trace interrupt restart crash_safety unstable fuzz determinism mass_conservation still_tank poiseuille
     blocks_dem blocks_fluid bonds sweep slurm pier valley column_collapse valley_alpha pier_sweep level_probe
-    mdbc mdbc_known mdbc_fine)
+    mdbc mdbc_known mdbc_fine neighbor_list)
   add_test(NAME ${t} COMMAND ${SABO_PYTHON} ${REG}/test_${t}.py)
   set_tests_properties(${t} PROPERTIES ENVIRONMENT "${SABO_TEST_ENV}" TIMEOUT 900)
 endforeach()

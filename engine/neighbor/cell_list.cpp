@@ -4,6 +4,7 @@
 #include "neighbor/cell_list.hpp"
 
 #include "core/error.hpp"
+#include "neighbor/verlet_list.hpp"
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_scan.h>
@@ -13,7 +14,13 @@
 
 namespace sabo {
 
-CellGrid::CellGrid(const Domain& d, double radius) : domain_(d), radius_(radius) {
+const VerletList* CellList::verlet() const {
+    return verlet_ && verlet_->valid() ? verlet_ : nullptr;
+}
+
+CellGrid::CellGrid(const Domain& d, double radius, double min_cell)
+    : domain_(d), radius_(radius) {
+    const double edge = std::max(radius, min_cell);
     const Vec3d L = d.length();
     for (int a = 0; a < 3; ++a) {
         if (d.periodic[a] && L[a] < radius)
@@ -21,7 +28,7 @@ CellGrid::CellGrid(const Domain& d, double radius) : domain_(d), radius_(radius)
                         " (domain.periodic) is " + std::to_string(L[a]) +
                         " m long (domain.min/max), shorter than the interaction radius " +
                         std::to_string(radius) + " m (2h, from sph.dp and sph.coefh)");
-        const double cells = std::floor(L[a] / radius * (1 + 1e-12));
+        const double cells = std::floor(L[a] / edge * (1 + 1e-12));
         // Bucket ids are 32-bit (two per cell): a domain of more cells than that is an input
         // error (a domain far too large for dp), named before anything is allocated.
         if (!std::isfinite(cells) || cells > 1e9)

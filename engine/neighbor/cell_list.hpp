@@ -12,6 +12,8 @@
 
 namespace sabo {
 
+class VerletList;
+
 /// The simulation box with periodic flags. Positions on periodic axes are wrapped into [lo, hi).
 struct Domain {
     Vec3d lo = Vec3d::Zero();
@@ -46,8 +48,9 @@ struct Domain {
 class CellGrid {
 public:
     CellGrid() = default;
-    /// radius: interaction radius (2h). Each axis gets floor(L / radius) cells, at least one.
-    CellGrid(const Domain& d, double radius);
+    /// radius: interaction radius (2h). Each axis gets floor(L / max(radius, min_cell)) cells,
+    /// at least one (min_cell: a neighbour list's radius and skin).
+    CellGrid(const Domain& d, double radius, double min_cell = 0);
 
     const Domain& domain() const { return domain_; }
     double radius() const { return radius_; }
@@ -138,7 +141,14 @@ public:
     /// fixed order (cells in for_each_adjacent_cell order, particles in CSR order).
     template <class F> void for_each_neighbor(Index i, std::span<const Vec3d> pos, F&& f) const;
 
+    /// The neighbour list the batched pair drivers use instead of the cells' candidates
+    /// (case.neighbor_list = "verlet"), or null. It is kept by its owner beside the cells and
+    /// read only while it is valid.
+    void attach(const VerletList* list) { verlet_ = list; }
+    const VerletList* verlet() const;
+
 private:
+    const VerletList* verlet_ = nullptr;
     CellGrid grid_;
     std::vector<std::uint32_t> begin_; // CSR over buckets: size 2 cells + 1
     std::vector<Index> order_;

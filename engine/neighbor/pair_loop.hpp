@@ -37,6 +37,7 @@
 // threads.
 #pragma once
 #include "neighbor/cell_list.hpp"
+#include "neighbor/verlet_list.hpp"
 
 #include <tbb/parallel_for.h>
 
@@ -46,6 +47,7 @@
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <vector>
 
 #if defined(__AVX2__)
 #include <immintrin.h>
@@ -256,9 +258,15 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
         const __m256 rmax = _mm256_set1_ps(r2max);
         const __m256i self = _mm256_set1_epi32(static_cast<int>(i));
         const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        // The count in a register: the stores into part.j (unsigned) may alias part.n, so
+        // the compiler would reload it from memory after every store, a chain through the loop.
+        int n = part.n;
         for (std::uint32_t s = b; s < e; s += L) {
-            if (part.n > NeighborBatch::kCap - L)
+            if (n > NeighborBatch::kCap - L) {
+                part.n = n;
                 flush(part);
+                n = part.n;
+            }
             // Same operations, in the same order, as offset_dx.
             const __m256 x = _mm256_add_ps(_mm256_sub_ps(ox, _mm256_loadu_ps(off[0] + s)), dxv);
             const __m256 y = _mm256_add_ps(_mm256_sub_ps(oy, _mm256_loadu_ps(off[1] + s)), dyv);
@@ -277,37 +285,41 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
             const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
             const __m256i perm = _mm256_cvtepu8_epi32(
                 _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
-            const int n = part.n;
             _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + n),
                                 _mm256_permutevar8x32_epi32(j, perm));
             _mm256_storeu_ps(part.dx + n, _mm256_permutevar8x32_ps(x, perm));
             _mm256_storeu_ps(part.dy + n, _mm256_permutevar8x32_ps(y, perm));
             _mm256_storeu_ps(part.dz + n, _mm256_permutevar8x32_ps(z, perm));
             _mm256_storeu_ps(part.r2 + n, _mm256_permutevar8x32_ps(r2, perm));
-            part.n = n + std::popcount(mask);
+            n += std::popcount(mask);
         }
+        part.n = n;
         return;
     }
 #else
     static_assert(!kSimd, "the SIMD candidate test needs AVX2");
 #endif
+    int n = part.n;
     for (std::uint32_t s = b; s < e; ++s) {
         // A full part is handed over where the SIMD loop hands it over (before a group of
         // kLanes candidates, once it holds more than kCap - kLanes): the same pieces, so the
         // same lane sums, in builds with and without AVX2 when a part outgrows one piece.
-        if ((s - b) % NeighborBatch::kLanes == 0 && part.n > NeighborBatch::kCap - NeighborBatch::kLanes)
+        if ((s - b) % NeighborBatch::kLanes == 0 && n > NeighborBatch::kCap - NeighborBatch::kLanes) {
+            part.n = n;
             flush(part);
+            n = part.n;
+        }
         float x, y, z, r2;
         offset_dx(o, off, s, d, x, y, z, r2);
         const Index j = order[s];
-        const int n = part.n;
         part.j[n] = j;
         part.dx[n] = x;
         part.dy[n] = y;
         part.dz[n] = z;
         part.r2[n] = r2;
-        part.n = n + int((r2 < r2max) & (j != i)); // branch-free compaction
+        n += int((r2 < r2max) & (j != i)); // branch-free compaction
     }
+    part.n = n;
 }
 
 /// Pads a part to a multiple of the lane count with entries that add nothing: j = i, zero
@@ -318,6 +330,158 @@ inline void pad(NeighborBatch::Part& part, Index i) {
         part.j[n] = i;
         part.dx[n] = part.dy[n] = part.dz[n] = part.r2[n] = 0.0f;
     }
+}
+
+/// Appends the entries ent[0, n) of a neighbour list row that lie within r2max of x_i to
+/// `part`, as collect does from the cells: dx = (x_i - x_j) - shift in double, rounded to float
+/// (seen from j the same operands give exactly -dx), r2 from the float components; full parts
+/// handed to flush(part) at the same points (before a group of kLanes entries, once the part
+/// holds more than kCap - kLanes). sh: the entries' image codes (VerletList::shifts) in a
+/// domain of lengths L, or null. kSimd: eight at a time (AVX2 gathers of the positions; a
+/// periodic row takes the scalar loop); both forms give the same entries, bit for bit.
+template <bool kSimd, class Flush>
+inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const std::uint8_t* sh,
+                           std::uint32_t n, const Vec3d& xi, const Vec3d* pos, const Vec3d& L,
+                           float r2max, Flush&& flush) {
+#if defined(__AVX2__)
+    if constexpr (kSimd)
+        if (!sh) {
+        constexpr int L = NeighborBatch::kLanes;
+        static_assert(sizeof(Vec3d) == 3 * sizeof(double), "positions are packed triples");
+        const double* base = pos[0].data();
+        const __m256d xx = _mm256_set1_pd(xi[0]), xy = _mm256_set1_pd(xi[1]),
+                      xz = _mm256_set1_pd(xi[2]);
+        const __m256 rmax = _mm256_set1_ps(r2max);
+        const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        // One component of eight neighbours: x_i - x_j in double, then float.
+        // (The masked gather with every lane set: the plain one's undefined source trips GCC
+        // 12's uninitialised-value warning.)
+        const __m256d all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+        auto gather = [&](const double* b, __m128i idx) {
+            return _mm256_mask_i32gather_pd(_mm256_setzero_pd(), b, idx, all, 8);
+        };
+        auto component = [&](__m128i lo, __m128i hi, const double* b, __m256d xc) {
+            const __m128 l = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, lo)));
+            const __m128 h = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, hi)));
+            return _mm256_set_m128(h, l);
+        };
+        int m = part.n; // in a register, as in collect
+        for (std::uint32_t s = 0; s < n; s += L) {
+            if (m > NeighborBatch::kCap - L) {
+                part.n = m;
+                flush(part);
+                m = part.n;
+            }
+            const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ent + s));
+            const __m256i j3 = _mm256_add_epi32(_mm256_slli_epi32(j, 1), j);
+            const __m128i lo = _mm256_castsi256_si128(j3), hi = _mm256_extracti128_si256(j3, 1);
+            const __m256 x = component(lo, hi, base, xx);
+            const __m256 y = component(lo, hi, base + 1, xy);
+            const __m256 z = component(lo, hi, base + 2, xz);
+            const __m256 r2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
+                                            _mm256_mul_ps(z, z));
+            const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n - s)), lane);
+            const __m256 keep = _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
+                                              _mm256_castsi256_ps(in_range));
+            const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
+            const __m256i perm = _mm256_cvtepu8_epi32(
+                _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + m),
+                                _mm256_permutevar8x32_epi32(j, perm));
+            _mm256_storeu_ps(part.dx + m, _mm256_permutevar8x32_ps(x, perm));
+            _mm256_storeu_ps(part.dy + m, _mm256_permutevar8x32_ps(y, perm));
+            _mm256_storeu_ps(part.dz + m, _mm256_permutevar8x32_ps(z, perm));
+            _mm256_storeu_ps(part.r2 + m, _mm256_permutevar8x32_ps(r2, perm));
+            m += std::popcount(mask);
+        }
+        part.n = m;
+        return;
+        }
+#else
+    static_assert(!kSimd, "the SIMD list test needs AVX2");
+#endif
+    auto loop = [&](auto separation) {
+        int m = part.n;
+        for (std::uint32_t s = 0; s < n; ++s) {
+            if (s % NeighborBatch::kLanes == 0 && m > NeighborBatch::kCap - NeighborBatch::kLanes) {
+                part.n = m;
+                flush(part);
+                m = part.n;
+            }
+            const Index j = ent[s];
+            const Vec3d d = separation(s, j);
+            const float x = static_cast<float>(d[0]);
+            const float y = static_cast<float>(d[1]);
+            const float z = static_cast<float>(d[2]);
+            const float r2 = (x * x + y * y) + z * z;
+            part.j[m] = j;
+            part.dx[m] = x;
+            part.dy[m] = y;
+            part.dz[m] = z;
+            part.r2[m] = r2;
+            m += int(r2 < r2max);
+        }
+        part.n = m;
+    };
+    if (sh)
+        loop([&](std::uint32_t s, Index j) {
+            return Vec3d((xi - pos[j]) - VerletList::shift_of(sh[s], L));
+        });
+    else
+        loop([&](std::uint32_t, Index j) { return Vec3d(xi - pos[j]); });
+}
+
+/// The batched drivers' walk with a neighbour list (CellList::verlet()): every binned particle
+/// (or a subset kernel's), each visited as visit_particle visits it, its neighbours from its
+/// row by list_body(scratch, i, fluid_only, row, acc). A particle whose row holds no fluid and
+/// that sees fluid only is idle.
+template <class Scratch, class Kernel, class ListBody>
+void for_listed_particles(const CellList& cl, const VerletList& vl, const Kernel& k,
+                          ListBody& list_body) {
+    auto visit = [&](Scratch& sc, Index i) {
+        if (cl.slot_of(i) == CellList::kNoSlot)
+            return; // not binned: the cell walk never meets it
+        typename Kernel::Acc acc;
+        bool fluid_only;
+        if constexpr (kStartForm<Kernel>) {
+            if (!k.start(i, acc, fluid_only))
+                return;
+        } else {
+            if (!k.active(i))
+                return;
+            fluid_only = k.fluid_only(i);
+        }
+        const VerletList::Row& row = vl.row(i);
+        if (fluid_only && row.n0 == 0) {
+            if constexpr (kStartForm<Kernel>) {
+                k.idle(i, acc);
+            } else {
+                k.begin(i, acc);
+                k.end(i, acc);
+            }
+            return;
+        }
+        k.begin(i, acc);
+        list_body(sc, i, fluid_only, row, acc);
+        k.end(i, acc);
+    };
+    if constexpr (kSubset<Kernel>) {
+        if (const std::optional<std::span<const Index>> subset = k.subset()) {
+            tbb::parallel_for(tbb::blocked_range<std::size_t>(0, subset->size(), 64),
+                              [&](const tbb::blocked_range<std::size_t>& r) {
+                                  Scratch sc;
+                                  for (std::size_t q = r.begin(); q < r.end(); ++q)
+                                      visit(sc, (*subset)[q]);
+                              });
+            return;
+        }
+    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, vl.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          Scratch sc;
+                          for (std::size_t i = r.begin(); i < r.end(); ++i)
+                              visit(sc, static_cast<Index>(i));
+                      });
 }
 
 } // namespace pair_loop_detail
@@ -332,6 +496,8 @@ void gather_batched(const CellList& cl, const Kernel& k) {
     const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
     struct Scratch {
         NeighborBatch nb;
+        std::vector<Index> cand;          ///< with a list: candidates found in the cells
+        std::vector<std::uint8_t> cand_sh; ///< and their image codes (a periodic axis)
     };
     auto body = [&](Scratch& sc, Index i, std::uint32_t a, bool fluid_only, const AdjacentCell* adj,
                     int na, typename Kernel::Acc& acc) {
@@ -360,6 +526,73 @@ void gather_batched(const CellList& cl, const Kernel& k) {
         if (nb.part[1].n)
             flush1(nb.part[1]);
     };
+    if (const VerletList* vl = cl.verlet()) {
+        const Vec3d* pos = vl->positions().data();
+        const Index* ent = vl->entries();
+        const std::uint8_t* sh = vl->shifts();
+        const Vec3d L = cl.grid().domain().length();
+        auto listed = [&](Scratch& sc, Index i, bool fluid_only, const VerletList::Row& row,
+                          typename Kernel::Acc& acc) {
+            NeighborBatch& nb = sc.nb;
+            auto flusher = [&](int p) {
+                return [&, p](NeighborBatch::Part& part) {
+                    pad(part, i);
+                    k.batch(i, acc, part, p);
+                    part.n = 0;
+                };
+            };
+            auto flush0 = flusher(0), flush1 = flusher(1);
+            const Vec3d xi = pos[i];
+            nb.part[0].n = 0;
+            collect_listed<kSimd>(nb.part[0], ent + row.begin, sh ? sh + row.begin : nullptr,
+                                  row.n0, xi, pos, L, r2max, flush0);
+            if (nb.part[0].n)
+                flush0(nb.part[0]);
+            if (!fluid_only) {
+                const Index* others = ent + row.begin + row.n0;
+                const std::uint8_t* others_sh = sh ? sh + row.begin + row.n0 : nullptr;
+                std::uint32_t n1 = row.n1;
+                if (!vl->has_others(i)) {
+                    // Its row holds fluid only (it was not fluid at the build): the other kinds'
+                    // candidates from the cells, a little beyond the radius, then the same test
+                    // from the positions as a row's, so that every separation a pass sees is
+                    // x_i - x_j of the positions (exactly antisymmetric).
+                    sc.cand.clear();
+                    sc.cand_sh.clear();
+                    auto keep = [&](NeighborBatch::Part& p) {
+                        sc.cand.insert(sc.cand.end(), p.j, p.j + p.n);
+                        p.n = 0;
+                    };
+                    const std::uint32_t a = cl.slot_of(i);
+                    AdjacentCell adj[27];
+                    const int na = cl.adjacent(cl.cell_of_slot(a), adj);
+                    const float o[3] = {off[0][a], off[1][a], off[2][a]};
+                    const float wide = r2max * (1 + 1e-4f);
+                    nb.part[0].n = 0;
+                    for (int q = 0; q < na; ++q)
+                        if (box_distance2(o, adj[q], size) < wide) {
+                            collect<kSimd>(nb.part[0], adj[q].f, adj[q].e, i, o, adj[q].d, wide,
+                                           order, off, keep);
+                            keep(nb.part[0]);
+                            if (sh) // the image each was found as
+                                sc.cand_sh.resize(sc.cand.size(),
+                                                  VerletList::shift_code(adj[q].shift));
+                        }
+                    n1 = static_cast<std::uint32_t>(sc.cand.size());
+                    sc.cand.resize(n1 + NeighborBatch::kLanes, Index(0)); // whole vectors
+                    others = sc.cand.data();
+                    others_sh = sh ? sc.cand_sh.data() : nullptr;
+                }
+                nb.part[1].n = 0;
+                collect_listed<kSimd>(nb.part[1], others, others_sh, n1, xi, pos, L, r2max,
+                                      flush1);
+                if (nb.part[1].n)
+                    flush1(nb.part[1]);
+            }
+        };
+        for_listed_particles<Scratch>(cl, *vl, k, listed);
+        return;
+    }
     for_active_particles<Scratch>(cl, k, body);
 }
 

@@ -114,6 +114,15 @@ void Simulation::read_engine_keys(Section root) {
     // Pair nodes that can share a candidate search run as one node (graph/fuse.hpp); false
     // runs each alone, with the same results to the bit.
     fuse_pairs_ = c.boolean("fuse_pairs", true);
+    // The batched pair drivers' neighbours: the candidates of 27 cells at every pass ("cells"),
+    // or lists with a skin kept over several steps ("verlet", neighbor/verlet_list.hpp): other
+    // summation orders, so other bits, the same for any thread count.
+    neighbor_list_ = c.choice("neighbor_list", {"cells", "verlet"}, std::string("cells"));
+    if (neighbor_list_ == "verlet")
+        neighbor_skin_ = c.number(
+            "neighbor_skin",
+            Range::gt(0).le(1).because("the lists' extra reach, a share of the interaction radius"),
+            0.1);
     const auto names = c.strings("modules", kDefaultModules);
 
     Section d = root.table("domain");
@@ -175,7 +184,15 @@ void Simulation::setup() {
         m->configure(*this, root);
     if (!(radius_ > 0))
         throw Error(config_.file() + ": no enabled module sets an interaction radius");
-    grid_ = CellGrid(domain_, radius_);
+    if (neighbor_list_ == "verlet") {
+        verlet_ = std::make_unique<VerletList>();
+        verlet_->configure(radius_, neighbor_skin_ * radius_);
+        // Cells of radius + skin, so that 27 of them hold every particle a list must hold.
+        grid_ = CellGrid(domain_, radius_, radius_ * (1 + neighbor_skin_));
+        cells_.attach(verlet_.get());
+    } else {
+        grid_ = CellGrid(domain_, radius_);
+    }
 
     decl_.set_module("cells");
     decl_.node("bin", stage::kNeighbors)
@@ -183,8 +200,14 @@ void Simulation::setup() {
         .reads(field_res("kind"))
         .writes(struct_res("cell_list"))
         .body = [this, cells = Shared<CellList>(struct_res("cell_list"), cells_)](NodeContext& c) {
-        c.write(cells).build(grid_, c.read<Vec3d>(store_.position_field()),
-                             c.read<std::uint8_t>(store_.kind_field()));
+        const auto pos = c.read<Vec3d>(store_.position_field());
+        const auto kind = c.read<std::uint8_t>(store_.kind_field());
+        CellList& cl = c.write(cells);
+        cl.build(grid_, pos, kind);
+        // The list is part of the cell list's resource: rebuilt here when a particle has moved
+        // more than half the skin since its build (or the store was re-sorted).
+        if (verlet_)
+            verlet_->update(cl, pos, kind, store_.generation());
     };
     for (auto& m : modules_) {
         decl_.set_module(m->name());
@@ -281,6 +304,8 @@ void Simulation::resort() {
     const std::size_t keep = cells_.binned();
     excluded_ += store_.size() - keep;
     store_.permute(cells_.order(), keep);
+    if (verlet_)
+        verlet_->invalidate(); // its rows name the old indices
     profiler_.record_engine("engine.sort", t0, now_ns());
 }
 
@@ -656,6 +681,13 @@ toml::table Simulation::summary(const std::string& status, const std::string& re
     t.insert("particle_steps_per_second", step_ns_ > 0 ? particle_steps_ / (step_ns_ * 1e-9) : 0.0);
     t.insert("peak_rss_bytes", static_cast<std::int64_t>(peak_rss_bytes()));
     t.insert("profile", profiler_.summary(step_ns_));
+    if (verlet_)
+        t.insert("neighbor_list",
+                 toml::table{{"mode", "verlet"},
+                             {"skin", verlet_->skin()},
+                             {"rebuilds", static_cast<std::int64_t>(verlet_->rebuilds())},
+                             {"entries", static_cast<std::int64_t>(verlet_->entry_count())},
+                             {"bytes", static_cast<std::int64_t>(verlet_->bytes())}});
     toml::table metrics;
     for (const auto& m : modules_)
         m->report(*this, metrics);
@@ -756,7 +788,8 @@ template <class IO, class Self> void Simulation::carried(IO io, Self& s) {
 std::string Simulation::resumable_parameters() const {
     toml::table t = config_.table();
     if (auto* c = t["case"].as_table())
-        for (const char* k : {"end_time", "checkpoint_interval", "checkpoint_wall_interval"})
+        for (const char* k : {"end_time", "checkpoint_interval", "checkpoint_wall_interval",
+                              "neighbor_list", "neighbor_skin"})
             c->erase(k);
     std::string out;
     flatten(t, "", out);
@@ -790,6 +823,8 @@ void Simulation::write_checkpoint() {
         counts.push_back(initial_counts_.count(k) ? initial_counts_.at(k) : 0);
     e.put("initial_counts", counts);
     e.put("snapshots", writer_ ? writer_->index() : std::string());
+    if (verlet_)
+        verlet_->save(data.state["engine.neighbor_list"]);
     for (const auto& m : modules_) {
         StateWriter w;
         m->save_state(*this, w);
@@ -832,7 +867,8 @@ void Simulation::restore_checkpoint() {
                 diff += "\n  this run:   " + l;
         throw Error(file +
                     ": the case differs from the one the checkpoint was written with "
-                    "(only case.end_time and the checkpoint intervals may change):" +
+                    "(only case.end_time, the checkpoint intervals and the neighbour list may "
+                    "change):" +
                     diff);
     }
     // Fields: exactly this run's stored fields, of the same types and one length.
@@ -879,6 +915,22 @@ void Simulation::restore_checkpoint() {
         ck.state.erase("module." + m->name());
     }
     ck.state.erase("engine");
+    if (verlet_) {
+        // The list of the last build, rebuilt from the positions and kinds it was built from:
+        // the same rows, so the run goes on with the same bits.
+        if (verlet_->load(owner("engine.neighbor_list"))) {
+            const std::vector<Vec3d> x(verlet_->build_positions().begin(),
+                                       verlet_->build_positions().end());
+            const std::vector<std::uint8_t> k = verlet_->build_kinds();
+            if (x.size() != store_.size())
+                throw Error(file + ": its neighbour list has " + std::to_string(x.size()) +
+                            " rows for " + std::to_string(store_.size()) + " particles");
+            cells_.build(grid_, x, k);
+            verlet_->build(cells_, x, k, store_.generation());
+            verlet_->bind(store_.positions());
+        }
+    }
+    ck.state.erase("engine.neighbor_list"); // a run that switched to the cells has no use for it
     if (!ck.state.empty())
         throw Error(file + ": holds the state of '" + ck.state.begin()->first +
                     "', which this case does not run");

@@ -5,6 +5,7 @@
 #include "io/output.hpp"
 #include "module/registry.hpp"
 #include "neighbor/cell_list.hpp"
+#include "neighbor/verlet_list.hpp"
 #include "profile/profiler.hpp"
 
 #include <functional>
@@ -175,6 +176,9 @@ private:
     Domain domain_;
     CellGrid grid_;
     CellList cells_;
+    /// case.neighbor_list = "verlet": the pair drivers' lists, attached to cells_.
+    std::unique_ptr<VerletList> verlet_;
+    double neighbor_skin_ = 0;
     std::vector<std::unique_ptr<Module>> modules_;
     std::vector<NodeSpec> specs_;
     std::vector<std::unique_ptr<PhaseProgram>> programs_;
@@ -194,6 +198,7 @@ private:
     double output_interval_ = 0.1;
     bool output_overlap_ = true;
     bool fuse_pairs_ = true;
+    std::string neighbor_list_ = "cells";
     double sample_interval_ = 0.1;
     std::int64_t sort_interval_ = 10;
     double time_ = 0, dt_ = 0, dt_initial_ = 0;

@@ -1,0 +1,193 @@
+#include "neighbor/verlet_list.hpp"
+
+#include "core/error.hpp"
+#include "io/checkpoint.hpp"
+#include "neighbor/pair_loop.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <cmath>
+#include <memory>
+
+namespace sabo {
+
+void VerletList::configure(double radius, double skin) {
+    if (!(radius > 0) || !(skin > 0))
+        throw Error("the neighbour list needs a radius and a skin above zero");
+    radius_ = radius;
+    skin_ = skin;
+    valid_ = false;
+}
+
+std::size_t VerletList::bytes() const {
+    return rows_.capacity() * sizeof(Row) + entries_.capacity() * sizeof(Index) +
+           shift_.capacity() + xb_.capacity() * sizeof(Vec3d) + code_.capacity();
+}
+
+namespace {
+inline std::uint8_t code_of(const CellList& cl, std::span<const std::uint8_t> kind, Index i) {
+    return cl.slot_of(i) == CellList::kNoSlot ? VerletList::kUnbinned : kind[i];
+}
+} // namespace
+
+bool VerletList::stale(const CellList& cl, std::span<const Vec3d> pos,
+                       std::span<const std::uint8_t> kind) const {
+    // A pair within the radius now was within radius + skin at the build while neither moved
+    // more than half the skin.
+    const double half2 = 0.25 * skin_ * skin_;
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, pos.size(), 8192), false,
+        [&](const tbb::blocked_range<std::size_t>& r, bool bad) {
+            if (bad)
+                return true;
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                const Index k = static_cast<Index>(i);
+                bad |= code_of(cl, kind, k) != code_[i];
+                bad |= (pos[i] - xb_[i]).squaredNorm() > half2;
+            }
+            return bad;
+        },
+        [](bool a, bool b) { return a || b; });
+}
+
+bool VerletList::update(const CellList& cl, std::span<const Vec3d> pos,
+                        std::span<const std::uint8_t> kind, std::uint64_t generation) {
+    pos_ = pos;
+    if (valid_ && generation == generation_ && pos.size() == xb_.size() && !stale(cl, pos, kind))
+        return false;
+    build(cl, pos, kind, generation);
+    ++rebuilds_;
+    return true;
+}
+
+void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
+                       std::span<const std::uint8_t> kind, std::uint64_t generation) {
+    using namespace pair_loop_detail;
+    for (int a = 0; a < 3; ++a) // 27 cells hold every particle within radius + skin
+        if (cl.grid().dims()[a] > 1 && cl.grid().cell_size()[a] < (radius_ + skin_) * (1 - 1e-12))
+            throw Error("the neighbour list's cells are smaller than its radius and skin");
+    const std::size_t n = pos.size();
+    rows_.assign(n, Row{});
+    xb_.assign(pos.begin(), pos.end());
+    code_.resize(n);
+    tbb::parallel_for(std::size_t(0), n,
+                      [&](std::size_t i) { code_[i] = code_of(cl, kind, Index(i)); });
+    // The reach of the list, a little longer than radius + skin so that the float test at the
+    // build (from the cells' offsets) can never drop a pair that the drivers' test (from the
+    // positions) later finds within the radius.
+    const double reach = (radius_ + skin_) * (1 + 1e-5);
+    const float r2 = static_cast<float>(reach * reach);
+    const Vec3d size = cl.grid().cell_size();
+    const Index* order = cl.order().data();
+    const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
+    const auto fluid = static_cast<std::uint8_t>(Kind::fluid);
+    const auto& per = cl.grid().domain().periodic;
+    const bool periodic = per[0] || per[1] || per[2];
+
+    // Both passes meet the same candidates in the same order: the first counts each row's
+    // entries, the second writes them where the counts put them.
+    auto pass = [&](bool fill) {
+        for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+            auto part = std::make_unique<NeighborBatch::Part>();
+            AdjacentCell adj[27];
+            for (std::size_t c = r.begin(); c < r.end(); ++c) {
+                if (cl.cell_begin(c) == cl.cell_end(c))
+                    continue;
+                const bool fluid_near = cl.fluid_near(c);
+                int na = -1;
+                for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
+                    const Index i = order[a];
+                    const bool others = kind[i] == fluid;
+                    if (!fluid_near && !others)
+                        continue; // no fluid within reach: an empty row
+                    if (na < 0)
+                        na = cl.adjacent(c, adj);
+                    Row& row = rows_[i];
+                    Index* out = fill ? entries_.data() + row.begin : nullptr;
+                    std::uint8_t* sh = fill && periodic ? shift_.data() + row.begin : nullptr;
+                    std::uint64_t written = 0, coded = 0;
+                    auto flush = [&](NeighborBatch::Part& p) {
+                        if (fill)
+                            std::copy(p.j, p.j + p.n, out + written);
+                        written += std::uint64_t(p.n);
+                        p.n = 0;
+                    };
+                    const float o[3] = {off[0][a], off[1][a], off[2][a]};
+                    for (int which = 0; which < (others ? 2 : 1); ++which) {
+                        part->n = 0;
+                        for (int q = 0; q < na; ++q) {
+                            if (box_distance2(o, adj[q], size) >= r2)
+                                continue;
+                            const std::uint32_t b = which == 0 ? adj[q].b : adj[q].f;
+                            const std::uint32_t e = which == 0 ? adj[q].f : adj[q].e;
+                            collect<kSimdDefault>(*part, b, e, i, o, adj[q].d, r2, order, off,
+                                                  flush);
+                            if (sh) { // the entries this cell gave, found as its image
+                                const std::uint64_t now = written + std::uint64_t(part->n);
+                                std::fill(sh + coded, sh + now,
+                                          VerletList::shift_code(adj[q].shift));
+                                coded = now;
+                            }
+                        }
+                        flush(*part); // part 1 follows part 0
+                        if (!fill && which == 0)
+                            row.n0 = static_cast<std::uint32_t>(written);
+                        else if (!fill)
+                            row.n1 = static_cast<std::uint32_t>(written - row.n0);
+                    }
+                }
+            }
+        });
+    };
+    pass(false);
+    std::uint64_t total = 0;
+    for (Row& row : rows_) {
+        row.begin = total;
+        total += std::uint64_t(row.n0) + row.n1;
+    }
+    entries_.assign(total + kPad, Index(0));
+    if (periodic)
+        shift_.assign(total + kPad, std::uint8_t(13)); // 13: no shift
+    else
+        shift_.clear();
+    pass(true);
+    valid_ = true;
+    generation_ = generation;
+}
+
+void VerletList::save(StateWriter& w) const {
+    w.put("valid", std::uint8_t(valid_));
+    w.put("rebuilds", rebuilds_);
+    if (valid_) {
+        w.put("build_position", xb_);
+        w.put("build_kind", code_);
+    }
+}
+
+bool VerletList::load(const StateReader& r) {
+    valid_ = false;
+    rebuilds_ = 0;
+    std::uint8_t valid = 0;
+    if (r.has("valid")) { // absent: the checkpoint's run searched the cells
+        r.get("valid", valid);
+        r.get("rebuilds", rebuilds_);
+    }
+    if (!valid)
+        return false;
+    r.get("build_position", xb_);
+    r.get("build_kind", code_);
+    if (xb_.size() != code_.size())
+        r.fail("build_kind", "does not match build_position");
+    return true;
+}
+
+std::vector<std::uint8_t> VerletList::build_kinds() const {
+    std::vector<std::uint8_t> k(code_);
+    for (auto& c : k)
+        if (c == kUnbinned)
+            c = static_cast<std::uint8_t>(Kind::excluded);
+    return k;
+}
+
+} // namespace sabo

@@ -1,0 +1,112 @@
+// Neighbour lists with a skin (case.neighbor_list = "verlet"). Each particle keeps the list of
+// the particles that were within the interaction radius plus a skin of it when the list was
+// built; the pair drivers (neighbor/pair_loop.hpp) then test only those, from the particles'
+// current positions, instead of every candidate of 27 cells. The list stays valid while no
+// particle has moved more than half the skin since it was built: a pair closer than the radius
+// now was then closer than radius + skin, so it is in the list.
+//
+// A row holds the fluid neighbours (part 0) and, for a fluid particle only, the other kinds
+// (part 1), in the order the cell search met them at the build. The order depends on where the
+// particles were at the build, so the results depend on when the list was built: that is a
+// function of the positions alone (rebuilt when a particle has moved more than half the skin,
+// its kind or its binning changed, or the store was re-sorted), the same for any thread count;
+// a checkpoint keeps the positions of the last build, and a resumed run rebuilds the same list
+// from them.
+#pragma once
+#include "core/types.hpp"
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace sabo {
+
+class CellList;
+class StateWriter;
+class StateReader;
+
+class VerletList {
+public:
+    /// One particle's neighbours: entries [begin, begin + n0) are fluid, then n1 others.
+    struct Row {
+        std::uint64_t begin = 0;
+        std::uint32_t n0 = 0, n1 = 0;
+    };
+    /// What a row's build saw of a particle: not binned, or its kind.
+    static constexpr std::uint8_t kUnbinned = 0xfe;
+
+    /// radius: the interaction radius; skin: the extra reach of the list, in m. The cells must
+    /// be at least radius + skin across.
+    void configure(double radius, double skin);
+    double radius() const { return radius_; }
+    double skin() const { return skin_; }
+
+    /// After the cells are binned from pos and kind: rebuilds the list if it is no longer
+    /// valid for them (returns true) and keeps pos for the drivers. generation: the store's
+    /// (a re-sort renumbers the particles).
+    bool update(const CellList& cl, std::span<const Vec3d> pos, std::span<const std::uint8_t> kind,
+                std::uint64_t generation);
+    /// The particles were renumbered (a re-sort): the next update rebuilds.
+    void invalidate() { valid_ = false; }
+
+    bool valid() const { return valid_; }
+    /// Rows: one per particle of the store at the build.
+    std::size_t size() const { return rows_.size(); }
+    const Row& row(Index i) const { return rows_[i]; }
+    /// Particle i's entries: row(i).begin onwards. Readable up to kPad past the last row's end
+    /// (index 0), so SIMD loops may load whole vectors.
+    const Index* entries() const { return entries_.data(); }
+    static constexpr std::size_t kPad = 16;
+    /// With a periodic axis: per entry the image it was found as, shift_code(s) of the shift
+    /// s (what to add to the neighbour's position, -L, 0 or L per axis); null without one.
+    const std::uint8_t* shifts() const { return shift_.empty() ? nullptr : shift_.data(); }
+    static std::uint8_t shift_code(const Vec3d& s) {
+        auto c = [](double v) { return v < 0 ? 0 : v > 0 ? 2 : 1; };
+        return static_cast<std::uint8_t>(c(s[0]) + 3 * c(s[1]) + 9 * c(s[2]));
+    }
+    /// The shift of a code, for a domain of lengths L.
+    static Vec3d shift_of(std::uint8_t code, const Vec3d& L) {
+        return Vec3d(double(code % 3) - 1, double((code / 3) % 3) - 1, double(code / 9) - 1)
+            .cwiseProduct(L);
+    }
+    /// Whether particle i's row holds part 1 (it was a fluid particle at the build).
+    bool has_others(Index i) const { return code_[i] == static_cast<std::uint8_t>(Kind::fluid); }
+    /// The positions of the last update (the current ones, inside a step).
+    std::span<const Vec3d> positions() const { return pos_; }
+    /// The positions the drivers read until the next update (a resumed run's store).
+    void bind(std::span<const Vec3d> pos) { pos_ = pos; }
+
+    /// Statistics for run.json.
+    std::uint64_t rebuilds() const { return rebuilds_; }
+    std::uint64_t entry_count() const { return entries_.empty() ? 0 : entries_.size() - kPad; }
+    std::size_t bytes() const;
+
+    /// The list's state for a checkpoint: the positions and kinds of its last build.
+    void save(StateWriter& w) const;
+    /// Reads it back; rebuild(cl, ...) must then run on a cell list binned from
+    /// build_positions() and build_kinds(), before the next step.
+    bool load(const StateReader& r);
+    std::span<const Vec3d> build_positions() const { return xb_; }
+    /// The kinds of the last build, for binning (kUnbinned read as excluded).
+    std::vector<std::uint8_t> build_kinds() const;
+    /// Builds the rows from a cell list binned from pos and kind (the update's build; also a
+    /// resumed run's, from the saved positions).
+    void build(const CellList& cl, std::span<const Vec3d> pos, std::span<const std::uint8_t> kind,
+               std::uint64_t generation);
+
+private:
+    bool stale(const CellList& cl, std::span<const Vec3d> pos,
+               std::span<const std::uint8_t> kind) const;
+
+    double radius_ = 0, skin_ = 0;
+    bool valid_ = false;
+    std::uint64_t generation_ = 0, rebuilds_ = 0;
+    std::vector<Row> rows_;
+    std::vector<Index> entries_;
+    std::vector<std::uint8_t> shift_; ///< per entry, with a periodic axis
+    std::vector<Vec3d> xb_;           ///< positions at the build
+    std::vector<std::uint8_t> code_;  ///< kind at the build, kUnbinned for unbinned
+    std::span<const Vec3d> pos_;
+};
+
+} // namespace sabo
