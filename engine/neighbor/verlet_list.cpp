@@ -5,8 +5,10 @@
 #include "neighbor/pair_loop.hpp"
 
 #include <tbb/parallel_for.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_reduce.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -85,73 +87,89 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
     const auto& per = cl.grid().domain().periodic;
     const bool periodic = per[0] || per[1] || per[2];
 
-    // Both passes meet the same candidates in the same order: the first counts each row's
-    // entries, the second writes them where the counts put them.
-    auto pass = [&](bool fill) {
-        for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
-            auto part = std::make_unique<NeighborBatch::Part>();
-            AdjacentCell adj[27];
-            for (std::size_t c = r.begin(); c < r.end(); ++c) {
-                if (cl.cell_begin(c) == cl.cell_end(c))
-                    continue;
-                const bool fluid_near = cl.fluid_near(c);
-                int na = -1;
-                for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
-                    const Index i = order[a];
-                    const bool others = kind[i] == fluid;
-                    if (!fluid_near && !others)
-                        continue; // no fluid within reach: an empty row
-                    if (na < 0)
-                        na = cl.adjacent(c, adj);
-                    Row& row = rows_[i];
-                    Index* out = fill ? entries_.data() + row.begin : nullptr;
-                    std::uint8_t* sh = fill && periodic ? shift_.data() + row.begin : nullptr;
-                    std::uint64_t written = 0, coded = 0;
-                    auto flush = [&](NeighborBatch::Part& p) {
-                        if (fill)
-                            std::copy(p.j, p.j + p.n, out + written);
-                        written += std::uint64_t(p.n);
-                        p.n = 0;
-                    };
-                    const float o[3] = {off[0][a], off[1][a], off[2][a]};
-                    for (int which = 0; which < (others ? 2 : 1); ++which) {
-                        part->n = 0;
-                        for (int q = 0; q < na; ++q) {
-                            if (box_distance2(o, adj[q], size) >= r2)
-                                continue;
-                            const std::uint32_t b = which == 0 ? adj[q].b : adj[q].f;
-                            const std::uint32_t e = which == 0 ? adj[q].f : adj[q].e;
-                            collect<kSimdDefault>(*part, b, e, i, o, adj[q].d, r2, order, off,
-                                                  flush);
-                            if (sh) { // the entries this cell gave, found as its image
-                                const std::uint64_t now = written + std::uint64_t(part->n);
-                                std::fill(sh + coded, sh + now,
-                                          VerletList::shift_code(adj[q].shift));
-                                coded = now;
-                            }
+    // One search: each thread appends the rows it builds to a buffer of its own (row.begin is
+    // then the offset in it, `owner` the buffer), and the buffers are copied into one array.
+    // Where a row lies depends on the schedule, what it holds does not.
+    struct Buffer {
+        std::vector<Index> j;
+        std::vector<std::uint8_t> sh;
+    };
+    tbb::enumerable_thread_specific<Buffer> buffers;
+    std::vector<Buffer*> owner(n, nullptr);
+    for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
+        Buffer& buf = buffers.local();
+        auto part = std::make_unique<NeighborBatch::Part>();
+        AdjacentCell adj[27];
+        for (std::size_t c = r.begin(); c < r.end(); ++c) {
+            if (cl.cell_begin(c) == cl.cell_end(c))
+                continue;
+            const bool fluid_near = cl.fluid_near(c);
+            int na = -1;
+            for (std::uint32_t a = cl.cell_begin(c); a < cl.cell_end(c); ++a) {
+                const Index i = order[a];
+                const bool others = kind[i] == fluid;
+                if (!fluid_near && !others)
+                    continue; // no fluid within reach: an empty row
+                if (na < 0)
+                    na = cl.adjacent(c, adj);
+                Row& row = rows_[i];
+                owner[i] = &buf;
+                row.begin = buf.j.size();
+                auto flush = [&](NeighborBatch::Part& p) {
+                    buf.j.insert(buf.j.end(), p.j, p.j + p.n);
+                    p.n = 0;
+                };
+                const float o[3] = {off[0][a], off[1][a], off[2][a]};
+                for (int which = 0; which < (others ? 2 : 1); ++which) {
+                    part->n = 0;
+                    for (int q = 0; q < na; ++q) {
+                        if (box_distance2(o, adj[q], size) >= r2)
+                            continue;
+                        const std::uint32_t b = which == 0 ? adj[q].b : adj[q].f;
+                        const std::uint32_t e = which == 0 ? adj[q].f : adj[q].e;
+                        collect<kSimdDefault>(*part, b, e, i, o, adj[q].d, r2, order, off, flush);
+                        if (periodic) { // the entries this cell gave, found as its image
+                            flush(*part);
+                            buf.sh.resize(buf.j.size(), VerletList::shift_code(adj[q].shift));
                         }
-                        flush(*part); // part 1 follows part 0
-                        if (!fill && which == 0)
-                            row.n0 = static_cast<std::uint32_t>(written);
-                        else if (!fill)
-                            row.n1 = static_cast<std::uint32_t>(written - row.n0);
                     }
+                    flush(*part); // part 1 follows part 0
+                    const auto got = static_cast<std::uint32_t>(buf.j.size() - row.begin);
+                    if (which == 0)
+                        row.n0 = got;
+                    else
+                        row.n1 = got - row.n0;
                 }
             }
-        });
-    };
-    pass(false);
+        }
+    });
+    std::vector<Buffer*> list;
+    std::vector<std::uint64_t> base;
     std::uint64_t total = 0;
-    for (Row& row : rows_) {
-        row.begin = total;
-        total += std::uint64_t(row.n0) + row.n1;
+    for (Buffer& b : buffers) {
+        list.push_back(&b);
+        base.push_back(total);
+        total += b.j.size();
     }
-    entries_.assign(total + kPad, Index(0));
+    entries_.resize(total + kPad);
+    std::fill(entries_.begin() + std::ptrdiff_t(total), entries_.end(), Index(0));
     if (periodic)
         shift_.assign(total + kPad, std::uint8_t(13)); // 13: no shift
     else
         shift_.clear();
-    pass(true);
+    tbb::parallel_for(std::size_t(0), list.size(), [&](std::size_t k) {
+        std::copy(list[k]->j.begin(), list[k]->j.end(), entries_.begin() + std::ptrdiff_t(base[k]));
+        if (periodic)
+            std::copy(list[k]->sh.begin(), list[k]->sh.end(),
+                      shift_.begin() + std::ptrdiff_t(base[k]));
+    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          for (std::size_t i = r.begin(); i < r.end(); ++i)
+                              if (owner[i])
+                                  rows_[i].begin += base[std::size_t(
+                                      std::find(list.begin(), list.end(), owner[i]) - list.begin())];
+                      });
     valid_ = true;
     generation_ = generation;
 }
