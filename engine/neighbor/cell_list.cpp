@@ -18,8 +18,7 @@ const VerletList* CellList::verlet() const {
     return verlet_ && verlet_->valid() ? verlet_ : nullptr;
 }
 
-CellGrid::CellGrid(const Domain& d, double radius, double min_cell)
-    : domain_(d), radius_(radius) {
+CellGrid::CellGrid(const Domain& d, double radius, double min_cell) : domain_(d), radius_(radius) {
     const double edge = std::max(radius, min_cell);
     const Vec3d L = d.length();
     for (int a = 0; a < 3; ++a) {
@@ -52,6 +51,8 @@ CellGrid::CellGrid(const Domain& d, double radius, double min_cell)
 void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
                      std::span<const std::uint8_t> kind) {
     grid_ = grid;
+    drift_ = 0;
+    ++builds_;
     const std::size_t n = pos.size();
     // Buckets: two per cell, fluid first, so kernels that need only fluid neighbours skip the
     // rest of a cell without testing it.
@@ -181,6 +182,15 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
     for (auto& o : offset_)
         std::fill(o.begin() + binned, o.end(), 0.0f);
     const Vec3d lo = grid.domain().lo, size = grid.cell_size();
+    // Coordinates for refresh(), packed 21 bits an axis (a grid beyond that is refreshed by
+    // binning again).
+    const auto& dm = grid.dims();
+    const bool keep =
+        verlet_ != nullptr && dm[0] < (1 << 21) && dm[1] < (1 << 21) && dm[2] < (1 << 21);
+    if (!keep)
+        coords_.clear();
+    if (keep)
+        coords_.resize(binned);
     tbb::parallel_for(std::size_t(0), nch, [&](std::size_t ch) {
         std::uint32_t* off = chunk_counts_.data() + chunk_base_[ch];
         const std::uint32_t klo = chunk_lo_[ch];
@@ -200,8 +210,31 @@ void CellList::build(const CellGrid& grid, std::span<const Vec3d> pos,
             for (int a = 0; a < 3; ++a)
                 offset_[a][slot] =
                     static_cast<float>(pos[i][a] - (lo[a] + double(ic[a]) * size[a]));
+            if (keep)
+                coords_[slot] =
+                    std::uint64_t(ic[0]) | std::uint64_t(ic[1]) << 21 | std::uint64_t(ic[2]) << 42;
         }
     });
+}
+
+void CellList::refresh(std::span<const Vec3d> pos, double drift) {
+    if (coords_.size() != binned())
+        throw Error("CellList::refresh: the cells were binned without their coordinates");
+    const Vec3d lo = grid_.domain().lo, size = grid_.cell_size();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, binned(), 8192),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          for (std::size_t s = r.begin(); s < r.end(); ++s) {
+                              const Vec3d& x = pos[order_[s]];
+                              const std::uint64_t c = coords_[s];
+                              const double ic[3] = {double(c & 0x1fffff),
+                                                    double((c >> 21) & 0x1fffff), double(c >> 42)};
+                              // The same formula as build()'s, for the same cell.
+                              for (int a = 0; a < 3; ++a)
+                                  offset_[a][s] =
+                                      static_cast<float>(x[a] - (lo[a] + ic[a] * size[a]));
+                          }
+                      });
+    drift_ = drift;
 }
 
 int CellList::adjacent(std::size_t c, AdjacentCell (&out)[27]) const {

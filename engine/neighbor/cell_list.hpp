@@ -143,12 +143,30 @@ public:
 
     /// The neighbour list the batched pair drivers use instead of the cells' candidates
     /// (case.neighbor_list = "verlet"), or null. It is kept by its owner beside the cells and
-    /// read only while it is valid.
+    /// read only while it is valid. Attached, the list also keeps each slot's cell (8 B a
+    /// particle) for refresh().
     void attach(const VerletList* list) { verlet_ = list; }
     const VerletList* verlet() const;
 
+    /// Recomputes every slot's offset from pos against the corner of the cell it was binned in,
+    /// without binning again: the particles stay in their cells' slots, up to `drift` (m)
+    /// outside the cells' boxes. Separations from the offsets stay exact; the drivers widen
+    /// their test of a cell's box by drift(). (The neighbour list's cells between rebuilds:
+    /// cells of radius + skin and a drift of at most half the skin still hold every pair within
+    /// the radius in adjacent cells.)
+    void refresh(std::span<const Vec3d> pos, double drift);
+    /// Whether refresh() can run (the list is attached and the grid's coordinates fit).
+    bool can_refresh() const { return !coords_.empty() && coords_.size() == binned(); }
+    /// How far a particle may lie outside its cell's box (0 after build()).
+    double drift() const { return drift_; }
+    /// Counts build() calls: which binning the slots are of.
+    std::uint64_t builds() const { return builds_; }
+
 private:
     const VerletList* verlet_ = nullptr;
+    double drift_ = 0;
+    std::uint64_t builds_ = 0;
+    std::vector<std::uint64_t> coords_; // per slot, its cell's coordinates (21 bits each)
     CellGrid grid_;
     std::vector<std::uint32_t> begin_; // CSR over buckets: size 2 cells + 1
     std::vector<Index> order_;

@@ -90,6 +90,16 @@ inline float box_distance2(const float o[3], const AdjacentCell& a, const Vec3d&
     return out2;
 }
 
+/// The square of the box distance beyond which an adjacent cell holds no particle within
+/// sqrt(r2) of a particle: r2 itself, or, after CellList::refresh, widened by how far the
+/// particles may lie outside their cells' boxes.
+inline float cull2(const CellList& cl, float r2) {
+    if (cl.drift() == 0)
+        return r2;
+    const double r = std::sqrt(double(r2)) + cl.drift();
+    return static_cast<float>(r * r * (1 + 1e-6));
+}
+
 /// Parallel over cells: 16 per task on large grids; small grids (a thin channel has a dozen
 /// cells) split down to one cell per task so that every thread gets work.
 template <class Body> void for_cells(const CellList& cl, Body&& body) {
@@ -160,26 +170,25 @@ inline void visit_particle(const CellList& cl, const Kernel& k, Body& body, Scra
 /// of one cell share its list of adjacent cells.
 template <class Scratch, class Kernel, class Body>
 void for_subset(const CellList& cl, const Kernel& k, std::span<const Index> subset, Body&& body) {
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, subset.size(), 64),
-        [&](const tbb::blocked_range<std::size_t>& r) {
-            Scratch scratch;
-            AdjacentCell adj[27];
-            std::size_t cell = std::size_t(-1);
-            int na = -1, fluid_near = -1;
-            for (std::size_t q = r.begin(); q < r.end(); ++q) {
-                const Index i = subset[q];
-                const std::uint32_t a = cl.slot_of(i);
-                // Inactive ones first, before the search for their cell.
-                if (a == CellList::kNoSlot || !k.active(i))
-                    continue;
-                if (const std::size_t c = cl.cell_of_slot(a); c != cell) {
-                    cell = c;
-                    na = fluid_near = -1;
-                }
-                visit_particle(cl, k, body, scratch, i, a, cell, adj, na, fluid_near);
-            }
-        });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, subset.size(), 64),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          Scratch scratch;
+                          AdjacentCell adj[27];
+                          std::size_t cell = std::size_t(-1);
+                          int na = -1, fluid_near = -1;
+                          for (std::size_t q = r.begin(); q < r.end(); ++q) {
+                              const Index i = subset[q];
+                              const std::uint32_t a = cl.slot_of(i);
+                              // Inactive ones first, before the search for their cell.
+                              if (a == CellList::kNoSlot || !k.active(i))
+                                  continue;
+                              if (const std::size_t c = cl.cell_of_slot(a); c != cell) {
+                                  cell = c;
+                                  na = fluid_near = -1;
+                              }
+                              visit_particle(cl, k, body, scratch, i, a, cell, adj, na, fluid_near);
+                          }
+                      });
 }
 
 /// The skeleton of both drivers: parallel over cells, visit_particle for each particle of a
@@ -304,7 +313,8 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
         // A full part is handed over where the SIMD loop hands it over (before a group of
         // kLanes candidates, once it holds more than kCap - kLanes): the same pieces, so the
         // same lane sums, in builds with and without AVX2 when a part outgrows one piece.
-        if ((s - b) % NeighborBatch::kLanes == 0 && n > NeighborBatch::kCap - NeighborBatch::kLanes) {
+        if ((s - b) % NeighborBatch::kLanes == 0 &&
+            n > NeighborBatch::kCap - NeighborBatch::kLanes) {
             part.n = n;
             flush(part);
             n = part.n;
@@ -346,56 +356,56 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
 #if defined(__AVX2__)
     if constexpr (kSimd)
         if (!sh) {
-        constexpr int L = NeighborBatch::kLanes;
-        static_assert(sizeof(Vec3d) == 3 * sizeof(double), "positions are packed triples");
-        const double* base = pos[0].data();
-        const __m256d xx = _mm256_set1_pd(xi[0]), xy = _mm256_set1_pd(xi[1]),
-                      xz = _mm256_set1_pd(xi[2]);
-        const __m256 rmax = _mm256_set1_ps(r2max);
-        const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        // One component of eight neighbours: x_i - x_j in double, then float.
-        // (The masked gather with every lane set: the plain one's undefined source trips GCC
-        // 12's uninitialised-value warning.)
-        const __m256d all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-        auto gather = [&](const double* b, __m128i idx) {
-            return _mm256_mask_i32gather_pd(_mm256_setzero_pd(), b, idx, all, 8);
-        };
-        auto component = [&](__m128i lo, __m128i hi, const double* b, __m256d xc) {
-            const __m128 l = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, lo)));
-            const __m128 h = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, hi)));
-            return _mm256_set_m128(h, l);
-        };
-        int m = part.n; // in a register, as in collect
-        for (std::uint32_t s = 0; s < n; s += L) {
-            if (m > NeighborBatch::kCap - L) {
-                part.n = m;
-                flush(part);
-                m = part.n;
+            constexpr int L = NeighborBatch::kLanes;
+            static_assert(sizeof(Vec3d) == 3 * sizeof(double), "positions are packed triples");
+            const double* base = pos[0].data();
+            const __m256d xx = _mm256_set1_pd(xi[0]), xy = _mm256_set1_pd(xi[1]),
+                          xz = _mm256_set1_pd(xi[2]);
+            const __m256 rmax = _mm256_set1_ps(r2max);
+            const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            // One component of eight neighbours: x_i - x_j in double, then float.
+            // (The masked gather with every lane set: the plain one's undefined source trips GCC
+            // 12's uninitialised-value warning.)
+            const __m256d all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+            auto gather = [&](const double* b, __m128i idx) {
+                return _mm256_mask_i32gather_pd(_mm256_setzero_pd(), b, idx, all, 8);
+            };
+            auto component = [&](__m128i lo, __m128i hi, const double* b, __m256d xc) {
+                const __m128 l = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, lo)));
+                const __m128 h = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, hi)));
+                return _mm256_set_m128(h, l);
+            };
+            int m = part.n; // in a register, as in collect
+            for (std::uint32_t s = 0; s < n; s += L) {
+                if (m > NeighborBatch::kCap - L) {
+                    part.n = m;
+                    flush(part);
+                    m = part.n;
+                }
+                const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ent + s));
+                const __m256i j3 = _mm256_add_epi32(_mm256_slli_epi32(j, 1), j);
+                const __m128i lo = _mm256_castsi256_si128(j3), hi = _mm256_extracti128_si256(j3, 1);
+                const __m256 x = component(lo, hi, base, xx);
+                const __m256 y = component(lo, hi, base + 1, xy);
+                const __m256 z = component(lo, hi, base + 2, xz);
+                const __m256 r2 = _mm256_add_ps(
+                    _mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)), _mm256_mul_ps(z, z));
+                const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n - s)), lane);
+                const __m256 keep = _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
+                                                  _mm256_castsi256_ps(in_range));
+                const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
+                const __m256i perm = _mm256_cvtepu8_epi32(
+                    _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
+                _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + m),
+                                    _mm256_permutevar8x32_epi32(j, perm));
+                _mm256_storeu_ps(part.dx + m, _mm256_permutevar8x32_ps(x, perm));
+                _mm256_storeu_ps(part.dy + m, _mm256_permutevar8x32_ps(y, perm));
+                _mm256_storeu_ps(part.dz + m, _mm256_permutevar8x32_ps(z, perm));
+                _mm256_storeu_ps(part.r2 + m, _mm256_permutevar8x32_ps(r2, perm));
+                m += std::popcount(mask);
             }
-            const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ent + s));
-            const __m256i j3 = _mm256_add_epi32(_mm256_slli_epi32(j, 1), j);
-            const __m128i lo = _mm256_castsi256_si128(j3), hi = _mm256_extracti128_si256(j3, 1);
-            const __m256 x = component(lo, hi, base, xx);
-            const __m256 y = component(lo, hi, base + 1, xy);
-            const __m256 z = component(lo, hi, base + 2, xz);
-            const __m256 r2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
-                                            _mm256_mul_ps(z, z));
-            const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n - s)), lane);
-            const __m256 keep = _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
-                                              _mm256_castsi256_ps(in_range));
-            const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
-            const __m256i perm = _mm256_cvtepu8_epi32(
-                _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + m),
-                                _mm256_permutevar8x32_epi32(j, perm));
-            _mm256_storeu_ps(part.dx + m, _mm256_permutevar8x32_ps(x, perm));
-            _mm256_storeu_ps(part.dy + m, _mm256_permutevar8x32_ps(y, perm));
-            _mm256_storeu_ps(part.dz + m, _mm256_permutevar8x32_ps(z, perm));
-            _mm256_storeu_ps(part.r2 + m, _mm256_permutevar8x32_ps(r2, perm));
-            m += std::popcount(mask);
-        }
-        part.n = m;
-        return;
+            part.n = m;
+            return;
         }
 #else
     static_assert(!kSimd, "the SIMD list test needs AVX2");
@@ -496,9 +506,10 @@ void gather_batched(const CellList& cl, const Kernel& k) {
     const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
     struct Scratch {
         NeighborBatch nb;
-        std::vector<Index> cand;          ///< with a list: candidates found in the cells
+        std::vector<Index> cand;           ///< with a list: candidates found in the cells
         std::vector<std::uint8_t> cand_sh; ///< and their image codes (a periodic axis)
     };
+    const float cull = cull2(cl, r2max);
     auto body = [&](Scratch& sc, Index i, std::uint32_t a, bool fluid_only, const AdjacentCell* adj,
                     int na, typename Kernel::Acc& acc) {
         NeighborBatch& nb = sc.nb;
@@ -513,7 +524,7 @@ void gather_batched(const CellList& cl, const Kernel& k) {
         auto flush0 = flusher(0), flush1 = flusher(1);
         nb.part[0].n = nb.part[1].n = 0;
         for (int n = 0; n < na; ++n) {
-            if (box_distance2(o, adj[n], size) >= r2max)
+            if (box_distance2(o, adj[n], size) >= cull)
                 continue;
             collect<kSimd>(nb.part[0], adj[n].b, adj[n].f, i, o, adj[n].d, r2max, order, off,
                            flush0);
@@ -567,10 +578,10 @@ void gather_batched(const CellList& cl, const Kernel& k) {
                     AdjacentCell adj[27];
                     const int na = cl.adjacent(cl.cell_of_slot(a), adj);
                     const float o[3] = {off[0][a], off[1][a], off[2][a]};
-                    const float wide = r2max * (1 + 1e-4f);
+                    const float wide = r2max * (1 + 1e-4f), wide_cull = cull2(cl, wide);
                     nb.part[0].n = 0;
                     for (int q = 0; q < na; ++q)
-                        if (box_distance2(o, adj[q], size) < wide) {
+                        if (box_distance2(o, adj[q], size) < wide_cull) {
                             collect<kSimd>(nb.part[0], adj[q].f, adj[q].e, i, o, adj[q].d, wide,
                                            order, off, keep);
                             keep(nb.part[0]);
@@ -584,8 +595,7 @@ void gather_batched(const CellList& cl, const Kernel& k) {
                     others_sh = sh ? sc.cand_sh.data() : nullptr;
                 }
                 nb.part[1].n = 0;
-                collect_listed<kSimd>(nb.part[1], others, others_sh, n1, xi, pos, L, r2max,
-                                      flush1);
+                collect_listed<kSimd>(nb.part[1], others, others_sh, n1, xi, pos, L, r2max, flush1);
                 if (nb.part[1].n)
                     flush1(nb.part[1]);
             }
@@ -605,9 +615,7 @@ template <class Kernel> struct PairsOfBatch {
     bool active(Index i) const { return k.active(i); }
     bool fluid_only(Index i) const { return k.fluid_only(i); }
     float radius2() const { return r2; }
-    std::optional<std::span<const Index>> subset() const
-        requires kSubset<Kernel>
-    {
+    std::optional<std::span<const Index>> subset() const requires kSubset<Kernel> {
         return k.subset();
     }
     void begin(Index i, Acc& a) const { k.begin(i, a); }
@@ -645,6 +653,9 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
     if constexpr (requires { k.radius2(); })
         r2max = std::min(r2max, double(k.radius2()));
     const float r2maxf = static_cast<float>(r2max); // the cut-off of gather_batched
+    const double cull = cl.drift() == 0 ? r2max
+                                        : (std::sqrt(r2max) + cl.drift()) *
+                                              (std::sqrt(r2max) + cl.drift()) * (1 + 1e-6);
     struct Scratch {};
     // The double test of a candidate j: (x_i - x_j) - shift, not (x_i - shift) - x_j: seen from
     // j the same operands give exactly -dx, so pair terms stay antisymmetric to the last bit
@@ -662,7 +673,7 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
         const float o[3] = {off[0][a], off[1][a], off[2][a]};
         for (int n = 0; n < na; ++n) {
             // Skip a cell whose box lies beyond the radius: about a third of the 27.
-            if (box_distance2(o, adj[n], size) >= r2max)
+            if (box_distance2(o, adj[n], size) >= cull)
                 continue;
             const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
             const Vec3d& shift = adj[n].shift;
@@ -700,7 +711,7 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
             const __m256 rmax = _mm256_set1_ps(r2pre);
             const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
             for (int n = 0; n < na; ++n) {
-                if (box_distance2(o, adj[n], size) >= r2max)
+                if (box_distance2(o, adj[n], size) >= cull)
                     continue;
                 const std::uint32_t e = fluid_only ? adj[n].f : adj[n].e;
                 const Vec3d& shift = adj[n].shift;
@@ -713,9 +724,9 @@ void gather(const CellList& cl, std::span<const Vec3d> pos, const Kernel& k) {
                         _mm256_add_ps(_mm256_sub_ps(oy, _mm256_loadu_ps(off[1] + s)), dyv);
                     const __m256 z =
                         _mm256_add_ps(_mm256_sub_ps(oz, _mm256_loadu_ps(off[2] + s)), dzv);
-                    const __m256 r2 = _mm256_add_ps(
-                        _mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
-                        _mm256_mul_ps(z, z));
+                    const __m256 r2 =
+                        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
+                                      _mm256_mul_ps(z, z));
                     const __m256i in_range =
                         _mm256_cmpgt_epi32(_mm256_set1_epi32(int(e - s)), lane);
                     unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(_mm256_and_ps(

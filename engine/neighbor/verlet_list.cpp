@@ -4,8 +4,8 @@
 #include "io/checkpoint.hpp"
 #include "neighbor/pair_loop.hpp"
 
-#include <tbb/parallel_for.h>
 #include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
@@ -28,38 +28,66 @@ std::size_t VerletList::bytes() const {
 }
 
 namespace {
-inline std::uint8_t code_of(const CellList& cl, std::span<const std::uint8_t> kind, Index i) {
-    return cl.slot_of(i) == CellList::kNoSlot ? VerletList::kUnbinned : kind[i];
+/// What the list's build sees of particle i: kUnbinned where the cells do not bin it (excluded,
+/// or outside a closed axis: CellList's own test), otherwise its kind.
+inline std::uint8_t code_of(const Domain& dom, std::span<const Vec3d> pos,
+                            std::span<const std::uint8_t> kind, std::size_t i) {
+    return kind[i] == static_cast<std::uint8_t>(Kind::excluded) || !dom.inside(pos[i])
+               ? VerletList::kUnbinned
+               : kind[i];
 }
 } // namespace
 
-bool VerletList::stale(const CellList& cl, std::span<const Vec3d> pos,
-                       std::span<const std::uint8_t> kind) const {
+VerletList::Check VerletList::check(const Domain& dom, std::span<const Vec3d> pos,
+                                    std::span<const std::uint8_t> kind) const {
     // A pair within the radius now was within radius + skin at the build while neither moved
-    // more than half the skin.
+    // more than half the skin. The largest move is also how far a particle may now lie outside
+    // the cell it was binned in at the build (the max of exact values: no order to depend on).
     const double half2 = 0.25 * skin_ * skin_;
-    return tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, pos.size(), 8192), false,
-        [&](const tbb::blocked_range<std::size_t>& r, bool bad) {
-            if (bad)
-                return true;
+    const Check c = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, pos.size(), 8192), Check{},
+        [&](const tbb::blocked_range<std::size_t>& r, Check c) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                const Index k = static_cast<Index>(i);
-                bad |= code_of(cl, kind, k) != code_[i];
-                bad |= (pos[i] - xb_[i]).squaredNorm() > half2;
+                c.stale |= code_of(dom, pos, kind, i) != code_[i];
+                c.moved2 = std::max(c.moved2, (pos[i] - xb_[i]).squaredNorm());
             }
-            return bad;
+            return c;
         },
-        [](bool a, bool b) { return a || b; });
+        [](Check a, const Check& b) {
+            a.stale |= b.stale;
+            a.moved2 = std::max(a.moved2, b.moved2);
+            return a;
+        });
+    return {c.stale || c.moved2 > half2, c.moved2};
+}
+
+bool VerletList::current(std::span<const Vec3d> pos, std::uint64_t generation) const {
+    return valid_ && generation == generation_ && pos.size() == xb_.size();
+}
+
+bool VerletList::refresh_cells(CellList& cl, std::span<const Vec3d> pos,
+                               std::span<const std::uint8_t> kind, std::uint64_t generation) {
+    if (!current(pos, generation) || cl.builds() != bin_id_ || !cl.can_refresh())
+        return false;
+    const Check c = check(cl.grid().domain(), pos, kind);
+    if (c.stale)
+        return false;
+    cl.refresh(pos, std::sqrt(c.moved2));
+    pos_ = pos;
+    ++refreshes_;
+    return true;
 }
 
 bool VerletList::update(const CellList& cl, std::span<const Vec3d> pos,
                         std::span<const std::uint8_t> kind, std::uint64_t generation) {
     pos_ = pos;
-    if (valid_ && generation == generation_ && pos.size() == xb_.size() && !stale(cl, pos, kind))
+    // Still valid: kept, but the cells were binned after the list's build, so they are
+    // binned again at each half-step until the next rebuild (refresh_cells declines).
+    if (current(pos, generation) && !check(cl.grid().domain(), pos, kind).stale)
         return false;
     build(cl, pos, kind, generation);
     ++rebuilds_;
+    bin_id_ = cl.builds();
     return true;
 }
 
@@ -73,8 +101,9 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
     rows_.assign(n, Row{});
     xb_.assign(pos.begin(), pos.end());
     code_.resize(n);
+    const Domain& dom = cl.grid().domain();
     tbb::parallel_for(std::size_t(0), n,
-                      [&](std::size_t i) { code_[i] = code_of(cl, kind, Index(i)); });
+                      [&](std::size_t i) { code_[i] = code_of(dom, pos, kind, i); });
     // The reach of the list, a little longer than radius + skin so that the float test at the
     // build (from the cells' offsets) can never drop a pair that the drivers' test (from the
     // positions) later finds within the radius.
@@ -163,20 +192,23 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
             std::copy(list[k]->sh.begin(), list[k]->sh.end(),
                       shift_.begin() + std::ptrdiff_t(base[k]));
     });
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                          for (std::size_t i = r.begin(); i < r.end(); ++i)
-                              if (owner[i])
-                                  rows_[i].begin += base[std::size_t(
-                                      std::find(list.begin(), list.end(), owner[i]) - list.begin())];
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i)
+                if (owner[i])
+                    rows_[i].begin += base[std::size_t(
+                        std::find(list.begin(), list.end(), owner[i]) - list.begin())];
+        });
     valid_ = true;
     generation_ = generation;
 }
 
-void VerletList::save(StateWriter& w) const {
+void VerletList::save(StateWriter& w, const CellList& cl) const {
     w.put("valid", std::uint8_t(valid_));
     w.put("rebuilds", rebuilds_);
+    w.put("refreshes", refreshes_);
+    // Whether the cells are still those of the build (refreshed, not binned again since).
+    w.put("cells_of_build", std::uint8_t(valid_ && cl.builds() == bin_id_));
     if (valid_) {
         w.put("build_position", xb_);
         w.put("build_kind", code_);
@@ -185,14 +217,18 @@ void VerletList::save(StateWriter& w) const {
 
 bool VerletList::load(const StateReader& r) {
     valid_ = false;
-    rebuilds_ = 0;
+    rebuilds_ = refreshes_ = 0;
     std::uint8_t valid = 0;
     if (r.has("valid")) { // absent: the checkpoint's run searched the cells
         r.get("valid", valid);
         r.get("rebuilds", rebuilds_);
+        r.get("refreshes", refreshes_);
     }
     if (!valid)
         return false;
+    std::uint8_t of_build = 0;
+    r.get("cells_of_build", of_build);
+    loaded_cells_of_build_ = of_build != 0;
     r.get("build_position", xb_);
     r.get("build_kind", code_);
     if (xb_.size() != code_.size())

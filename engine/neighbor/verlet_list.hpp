@@ -14,6 +14,7 @@
 // from them.
 #pragma once
 #include "core/types.hpp"
+#include "neighbor/cell_list.hpp"
 
 #include <cstdint>
 #include <span>
@@ -21,7 +22,6 @@
 
 namespace sabo {
 
-class CellList;
 class StateWriter;
 class StateReader;
 
@@ -41,9 +41,14 @@ public:
     double radius() const { return radius_; }
     double skin() const { return skin_; }
 
+    /// In cells.bin, before binning: if the list is still valid for pos and kind and the cells
+    /// are those of its build, refreshes the cells' offsets instead of binning them again
+    /// (CellList::refresh, with the largest move since the build as the drift) and returns
+    /// true. generation: the store's (a re-sort renumbers the particles).
+    bool refresh_cells(CellList& cl, std::span<const Vec3d> pos, std::span<const std::uint8_t> kind,
+                       std::uint64_t generation);
     /// After the cells are binned from pos and kind: rebuilds the list if it is no longer
-    /// valid for them (returns true) and keeps pos for the drivers. generation: the store's
-    /// (a re-sort renumbers the particles).
+    /// valid for them (returns true) and keeps pos for the drivers.
     bool update(const CellList& cl, std::span<const Vec3d> pos, std::span<const std::uint8_t> kind,
                 std::uint64_t generation);
     /// The particles were renumbered (a re-sort): the next update rebuilds.
@@ -78,14 +83,21 @@ public:
 
     /// Statistics for run.json.
     std::uint64_t rebuilds() const { return rebuilds_; }
+    /// Half-steps whose cells were refreshed instead of binned (refresh_cells).
+    std::uint64_t refreshes() const { return refreshes_; }
     std::uint64_t entry_count() const { return entries_.empty() ? 0 : entries_.size() - kPad; }
     std::size_t bytes() const;
 
-    /// The list's state for a checkpoint: the positions and kinds of its last build.
-    void save(StateWriter& w) const;
-    /// Reads it back; rebuild(cl, ...) must then run on a cell list binned from
-    /// build_positions() and build_kinds(), before the next step.
+    /// The list's state for a checkpoint: the positions and kinds of its last build, and
+    /// whether cl is still binned as at the build.
+    void save(StateWriter& w, const CellList& cl) const;
+    /// Reads it back; build(cl, ...) must then run on a cell list binned from
+    /// build_positions() and build_kinds(), and restored(cl) after it, before the next step.
     bool load(const StateReader& r);
+    /// After a resumed run's build: the cells count as the build's if the checkpoint's did.
+    void restored(const CellList& cl) {
+        bin_id_ = loaded_cells_of_build_ ? cl.builds() : kNoBinning;
+    }
     std::span<const Vec3d> build_positions() const { return xb_; }
     /// The kinds of the last build, for binning (kUnbinned read as excluded).
     std::vector<std::uint8_t> build_kinds() const;
@@ -95,12 +107,20 @@ public:
                std::uint64_t generation);
 
 private:
-    bool stale(const CellList& cl, std::span<const Vec3d> pos,
-               std::span<const std::uint8_t> kind) const;
+    struct Check {
+        bool stale = false;
+        double moved2 = 0; ///< the largest squared move since the build
+    };
+    Check check(const Domain& dom, std::span<const Vec3d> pos,
+                std::span<const std::uint8_t> kind) const;
+    bool current(std::span<const Vec3d> pos, std::uint64_t generation) const;
+    static constexpr std::uint64_t kNoBinning = ~std::uint64_t(0);
 
     double radius_ = 0, skin_ = 0;
     bool valid_ = false;
-    std::uint64_t generation_ = 0, rebuilds_ = 0;
+    std::uint64_t generation_ = 0, rebuilds_ = 0, refreshes_ = 0;
+    std::uint64_t bin_id_ = kNoBinning; ///< CellList::builds() of the cells the list was built on
+    bool loaded_cells_of_build_ = false;
     std::vector<Row> rows_;
     std::vector<Index> entries_;
     std::vector<std::uint8_t> shift_; ///< per entry, with a periodic axis

@@ -203,9 +203,13 @@ void Simulation::setup() {
         const auto pos = c.read<Vec3d>(store_.position_field());
         const auto kind = c.read<std::uint8_t>(store_.kind_field());
         CellList& cl = c.write(cells);
+        // The list is part of the cell list's resource. While it is valid the cells keep the
+        // binning of its build and only their offsets follow the particles; it is rebuilt,
+        // on cells binned again, when a particle has moved more than half the skin since its
+        // build, changed kind or binning, or the store was re-sorted.
+        if (verlet_ && verlet_->refresh_cells(cl, pos, kind, store_.generation()))
+            return;
         cl.build(grid_, pos, kind);
-        // The list is part of the cell list's resource: rebuilt here when a particle has moved
-        // more than half the skin since its build (or the store was re-sorted).
         if (verlet_)
             verlet_->update(cl, pos, kind, store_.generation());
     };
@@ -293,9 +297,11 @@ void Simulation::build_graphs() {
     }
 }
 
-void Simulation::rebin_cells() {
+const CellList& Simulation::rebin_cells() {
     checked::outside_step("Simulation::rebin_cells");
-    cells_.build(grid_, store_.positions(), store_.kinds());
+    CellList& cl = verlet_ ? hook_cells_ : cells_;
+    cl.build(grid_, store_.positions(), store_.kinds());
+    return cl;
 }
 
 void Simulation::resort() {
@@ -360,11 +366,20 @@ void Simulation::check_health() {
                                      std::size_t, std::size_t);
         Test test = nullptr;
         switch (t) {
-        case FieldType::f32: test = first_nonfinite<float, 1>; break;
-        case FieldType::f64: test = first_nonfinite<double, 1>; break;
-        case FieldType::vec3f: test = first_nonfinite<float, 3>; break;
-        case FieldType::vec3d: test = first_nonfinite<double, 3>; break;
-        default: break;
+        case FieldType::f32:
+            test = first_nonfinite<float, 1>;
+            break;
+        case FieldType::f64:
+            test = first_nonfinite<double, 1>;
+            break;
+        case FieldType::vec3f:
+            test = first_nonfinite<float, 3>;
+            break;
+        case FieldType::vec3d:
+            test = first_nonfinite<double, 3>;
+            break;
+        default:
+            break;
         }
         if (!fld.stored() || !test)
             continue;
@@ -554,7 +569,8 @@ Snapshot Simulation::make_snapshot(bool copy) {
               [base, es, out_es, conv, from, owned](std::size_t r0, std::size_t m, std::byte* out) {
                   const std::vector<Index>& rw = *from;
                   for (std::size_t k = 0; k < m; ++k) {
-                      const std::byte* e = base + std::size_t(rw.empty() ? r0 + k : rw[r0 + k]) * es;
+                      const std::byte* e =
+                          base + std::size_t(rw.empty() ? r0 + k : rw[r0 + k]) * es;
                       if (conv)
                           conv(e, out + k * out_es);
                       else
@@ -686,6 +702,7 @@ toml::table Simulation::summary(const std::string& status, const std::string& re
                  toml::table{{"mode", "verlet"},
                              {"skin", verlet_->skin()},
                              {"rebuilds", static_cast<std::int64_t>(verlet_->rebuilds())},
+                             {"cell_refreshes", static_cast<std::int64_t>(verlet_->refreshes())},
                              {"entries", static_cast<std::int64_t>(verlet_->entry_count())},
                              {"bytes", static_cast<std::int64_t>(verlet_->bytes())}});
     toml::table metrics;
@@ -824,7 +841,7 @@ void Simulation::write_checkpoint() {
     e.put("initial_counts", counts);
     e.put("snapshots", writer_ ? writer_->index() : std::string());
     if (verlet_)
-        verlet_->save(data.state["engine.neighbor_list"]);
+        verlet_->save(data.state["engine.neighbor_list"], cells_);
     for (const auto& m : modules_) {
         StateWriter w;
         m->save_state(*this, w);
@@ -927,6 +944,7 @@ void Simulation::restore_checkpoint() {
                             " rows for " + std::to_string(store_.size()) + " particles");
             cells_.build(grid_, x, k);
             verlet_->build(cells_, x, k, store_.generation());
+            verlet_->restored(cells_);
             verlet_->bind(store_.positions());
         }
     }

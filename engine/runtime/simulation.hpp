@@ -65,11 +65,13 @@ public:
         checked::outside_step("the cell list");
         return cells_;
     }
-    /// Outside a step: bins the current positions and kinds into the cell list, for a hook that
-    /// reads the list between steps (the probes). Between steps the list holds the corrector's
-    /// binning of the half-step positions, with particles excluded since still in it; the next
-    /// step bins again before any node reads the list, so the steps see what they would have.
-    void rebin_cells();
+    /// Outside a step: the current positions and kinds binned into a cell list, for a hook that
+    /// reads cells between steps (the probes). Between steps the step's list holds the
+    /// corrector's binning of the half-step positions, with particles excluded since still in
+    /// it. Without neighbour lists this bins the step's list itself (the next step bins again
+    /// before any node reads it, so the steps see what they would have); with them, a list of
+    /// its own, so that the step's cells stay those of the neighbour list's build.
+    const CellList& rebin_cells();
     /// The cell list as the resource "struct:cell_list" (NodeContext::read).
     Shared<const CellList> cell_list() const { return {struct_res("cell_list"), cells_}; }
     const std::string& case_name() const { return case_name_; }
@@ -176,6 +178,7 @@ private:
     Domain domain_;
     CellGrid grid_;
     CellList cells_;
+    CellList hook_cells_; ///< rebin_cells()'s with neighbour lists
     /// case.neighbor_list = "verlet": the pair drivers' lists, attached to cells_.
     std::unique_ptr<VerletList> verlet_;
     double neighbor_skin_ = 0;

@@ -21,6 +21,7 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
     const float* const off[3] = {cl.offsets(0), cl.offsets(1), cl.offsets(2)};
     const double support = prm.kernel.support();
     const float r2max = static_cast<float>(support * support);
+    const float cull = cull2(cl, r2max); // the cells may have been refreshed since their binning
     constexpr auto kB = static_cast<std::uint8_t>(Kind::boundary);
     using Counts = std::array<std::uint64_t, 2>;
     return tbb::parallel_reduce(
@@ -58,7 +59,7 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                         o[a] = static_cast<float>(xg[a] - (dom.lo[a] + double(ic[a]) * size[a]));
                     part.n = 0;
                     for (int q = 0; q < na; ++q) {
-                        if (box_distance2(o, adj[q], size) >= r2max)
+                        if (box_distance2(o, adj[q], size) >= cull)
                             continue;
                         // Fluid slots only: a wall is never among them, so i is never one.
                         collect<kSimdDefault>(part, adj[q].b, adj[q].f, Index(i), o, adj[q].d,
@@ -72,10 +73,10 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                 pressure[i] = eos_pressure(prm.eos_B, prm.rho0, prm.eos_gamma, rho[i]);
                 drho[i] = 0.0f;
                 if (prm.penetration) {
-                    const Vec3d vb = d.how == MdbcHow::none
-                                         ? Vec3d::Zero()
-                                         : mdbc_wall_velocity(vsum / sums.a(0, 0),
-                                                              ghost[i].cast<double>());
+                    const Vec3d vb =
+                        d.how == MdbcHow::none
+                            ? Vec3d::Zero()
+                            : mdbc_wall_velocity(vsum / sums.a(0, 0), ghost[i].cast<double>());
                     vel[i] = vb.cast<float>();
                 }
                 if (d.how != MdbcHow::none)

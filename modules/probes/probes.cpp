@@ -142,18 +142,14 @@ public:
             csv_ = CsvWriter(sim.out_dir() / "probes.csv", cols, 9, sim.resumed_at());
         }
         const auto& st = sim.store();
-        if (needs_cells_) {
-            // Between steps the engine's cell list is not the particles' list: the corrector's
-            // cells.bin binned the half-step positions r^{n+1/2} (the step then moved every
-            // fluid particle on to r^{n+1}), before its exclude node marked the particles it
-            // excluded, which are still in fluid slots; at t = 0 no step has binned anything
-            // yet. So the probes bin the current positions and kinds into it here, a counting
-            // sort of the cost of cells.bin once a sample interval; the list is a function of
-            // positions and kinds only, and the next step bins them again before any node
-            // reads it, so the steps see what they would have seen.
-            sim.rebin_cells();
-        }
-        const CellList& cl = sim.cells();
+        // Between steps the engine's cell list is not the particles' list: the corrector's
+        // cells.bin binned the half-step positions r^{n+1/2} (the step then moved every fluid
+        // particle on to r^{n+1}), before its exclude node marked the particles it excluded,
+        // which are still in fluid slots; at t = 0 no step has binned anything yet. So the
+        // probes have the current positions and kinds binned here (Simulation::rebin_cells), a
+        // counting sort of the cost of cells.bin once a sample interval; the steps see what
+        // they would have seen.
+        const CellList& cl = needs_cells_ ? sim.rebin_cells() : sim.cells();
         const gauges::Particles parts{st.positions(), st.get<float>(st.id("rho")),
                                       st.get<float>(st.id("pressure")),
                                       st.get<Vec3f>(st.id("velocity")), mass_};

@@ -6,7 +6,8 @@
   about 2e-6 by 0.4 s (measured: the front 1.0729778 against 1.0729762 m); 1e-4 leaves room
   for that and nothing for a physics difference. (That the lists hold every pair within the
   radius, also after the particles moved without a rebuild, tests/unit/test_verlet_list.cpp
-  checks pair by pair.)
+  checks pair by pair.) Between rebuilds the cells are refreshed instead of binned; the same
+  holds with mDBC walls, whose ghosts search those cells (to t = 0.3 s).
 - Bitwise the same for any thread count and both executors: the debris column with implicit
   viscosity (the fused strain-rate and force pass, the viscous rows), 150 steps, on 1, 2 and 3
   threads and staged; a rigid block in an HBP fluid (the fluid force on the block through the
@@ -71,6 +72,19 @@ nl = j.get("neighbor_list", {})
 c.check(nl.get("mode") == "verlet" and nl.get("rebuilds", 0) >= j["steps"] // 10,
         f"the lists were used and rebuilt {nl.get('rebuilds')} times in {j['steps']} steps "
         "(at least at every re-sort)")
+# Between rebuilds the cells are refreshed, not binned: every half-step but those of a rebuild
+# and the one after each re-sort.
+c.check(nl.get("cell_refreshes", 0) + nl.get("rebuilds", 0) >= 2 * j["steps"] - j["steps"] // 10 - 2,
+        f"{nl.get('cell_refreshes')} of {2 * j['steps']} half-steps refreshed the cells")
+# With mDBC walls (their ghosts' search through the refreshed cells): the same flow too.
+mc, ml = out_dir("nl_mdbc_cells"), out_dir("nl_mdbc_verlet")
+run(dam[:3] + ["0.3"] + dam[4:] + ["--set", "boundary.condition=mdbc", "--out", mc])
+run(dam[:3] + ["0.3"] + dam[4:] + ["--set", "boundary.condition=mdbc", "--out", ml] + verlet)
+rc, rl = probes(mc)[-1], probes(ml)[-1]
+for key in ("front_front_m", "h_upstream_height_m"):
+    a, b = float(rc[key]), float(rl[key])
+    c.check(abs(a - b) <= 1e-4 * abs(a), f"mDBC dam break at t = {rl['time_s']} s: {key} {b:.7f} "
+                                         f"with the lists, {a:.7f} with the cells")
 c.check("neighbor_list" not in run_json(cells_d), "the cells' run reports no lists")
 
 # Determinism.

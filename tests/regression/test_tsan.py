@@ -4,7 +4,7 @@ declarations allow, and parallel loops inside them) with 2 and 4 threads in the 
 and the two thread counts give the same bits, as in the release build.
 
 The cases: the dam break (the SPH passes, fused), the debris column with implicit viscosity
-(the HBP passes and the conjugate-gradient solve), and the bonded column struck by water with the
+(the HBP passes and the conjugate-gradient solve), the same with the neighbour lists, and the bonded column struck by water with the
 DEM sub-cycle (blocks, contacts, bonds and their hooks in blocks.integrate) — each a few steps,
 as TSan runs about 10 times slower.
 
@@ -32,6 +32,11 @@ CASES = [
     ("dambreak", [case("dambreak"), "--steps", "12", "--set", "sph.dp=0.04"]),
     ("debris_implicit", [case("debris_collapse"), "--steps", "12", "--set", "sph.dp=0.05",
                          "--set", "fluid.rheology.viscous=implicit"]),
+    # The neighbour lists: their rebuild (per-thread buffers) at the first step and the re-sort
+    # of step 10, and the passes over them.
+    ("debris_verlet", [case("debris_collapse"), "--steps", "12", "--set", "sph.dp=0.05",
+                       "--set", "fluid.rheology.viscous=implicit",
+                       "--set", "case.neighbor_list=verlet"]),
     ("bonds_subcycle", [case("bonded_column"), "--steps", "12",
                         "--set", "structure[0].min=[0.34,0.1,0.0]",
                         "--set", "structure[0].max=[0.44,0.2,0.3]",

@@ -1,9 +1,9 @@
 // The neighbour lists with a skin (neighbor/verlet_list.hpp) through gather_batched: the same
-// neighbours as the cells' candidate search, also after the particles have moved less than half
-// the skin without a rebuild; a rebuild when one moves further, changes kind or the store is
-// renumbered; the SIMD and the scalar test of a row agree bit for bit; the separations are
-// exactly antisymmetric; a particle that sees all kinds but whose row holds only fluid takes
-// the cell search.
+// neighbours as brute force, also after the particles have moved less than half the skin
+// without a rebuild, and then the cells' own drivers on cells that were refreshed instead of
+// binned again; a rebuild when one moves further, changes kind or the store is renumbered; the SIMD
+// and the scalar test of a row agree bit for bit; the separations are exactly antisymmetric; a
+// particle that sees all kinds but whose row holds only fluid takes the cell search.
 #include "neighbor/cell_list.hpp"
 #include "neighbor/pair_loop.hpp"
 #include "neighbor/verlet_list.hpp"
@@ -46,6 +46,22 @@ struct Collect {
             *bad += ((*kind)[p.j[k]] == 0) != (part == 0);
             a.push_back({p.j[k], p.dx[k], p.dy[k], p.dz[k], p.r2[k]});
         }
+    }
+    void end(Index i, const Acc& a) const { (*out)[i] = a; }
+};
+
+/// The per-pair form (gather, exact separations from the positions), as Collect records.
+struct PairCollect {
+    Seen* out;
+    const std::vector<std::uint8_t>* kind;
+    double r2;
+    using Acc = std::vector<Entry>;
+    bool active(Index) const { return true; }
+    bool fluid_only(Index i) const { return (*kind)[i] != 0; }
+    double radius2() const { return r2; }
+    void begin(Index, Acc& a) const { a.clear(); }
+    void pair(Index, Index j, const Vec3d& dx, double q, Acc& a) const {
+        a.push_back({j, float(dx[0]), float(dx[1]), float(dx[2]), float(q)});
     }
     void end(Index i, const Acc& a) const { (*out)[i] = a; }
 };
@@ -178,11 +194,27 @@ void check_list(Setup s) {
         if (within(q))
             p = q;
     }
-    cl.build(g, moved, s.kind);
-    CHECK_FALSE(vl.update(cl, moved, s.kind, 1));
+    // The cells are not binned again: their offsets follow the particles (refresh_cells),
+    // which now lie up to the largest move outside the cells they were binned in.
+    CHECK(vl.refresh_cells(cl, moved, s.kind, 1));
+    CHECK(cl.drift() > 0.3 * s.skin);
+    CHECK(cl.drift() <= 0.5 * s.skin);
     Setup at = s;
     at.x = moved;
     compare(at, moved, listed(cl, at, false), false);
+    // The cells' own drivers on the refreshed cells: every pair within the radius found (their
+    // test of a cell's box widened by the drift), at the current separations.
+    cl.attach(nullptr);
+    compare(at, moved, listed(cl, at, false), false);
+    Seen exact(moved.size());
+    gather(cl, std::span<const Vec3d>(moved), PairCollect{&exact, &s.kind, s.radius * s.radius});
+    compare(at, moved, exact, false);
+    cl.attach(&vl);
+    // Binned again, the still-valid list is kept; the cells are then no longer those of its
+    // build, so they are binned at every half-step until the next rebuild.
+    cl.build(g, moved, s.kind);
+    CHECK_FALSE(vl.update(cl, moved, s.kind, 1));
+    CHECK_FALSE(vl.refresh_cells(cl, moved, s.kind, 1));
 
     // One particle further than half the skin: rebuilt.
     Index far = 0;
