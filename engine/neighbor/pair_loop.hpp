@@ -539,9 +539,9 @@ void gather_batched(const CellList& cl, const Kernel& k) {
     };
     if (const VerletList* vl = cl.verlet()) {
         const Vec3d* pos = vl->positions().data();
-        const Index* ent = vl->entries();
-        const std::uint8_t* sh = vl->shifts();
         const Vec3d L = cl.grid().domain().length();
+        const auto& per = cl.grid().domain().periodic;
+        const bool periodic = per[0] || per[1] || per[2];
         auto listed = [&](Scratch& sc, Index i, bool fluid_only, const VerletList::Row& row,
                           typename Kernel::Acc& acc) {
             NeighborBatch& nb = sc.nb;
@@ -555,13 +555,12 @@ void gather_batched(const CellList& cl, const Kernel& k) {
             auto flush0 = flusher(0), flush1 = flusher(1);
             const Vec3d xi = pos[i];
             nb.part[0].n = 0;
-            collect_listed<kSimd>(nb.part[0], ent + row.begin, sh ? sh + row.begin : nullptr,
-                                  row.n0, xi, pos, L, r2max, flush0);
+            collect_listed<kSimd>(nb.part[0], row.j, row.sh, row.n0, xi, pos, L, r2max, flush0);
             if (nb.part[0].n)
                 flush0(nb.part[0]);
             if (!fluid_only) {
-                const Index* others = ent + row.begin + row.n0;
-                const std::uint8_t* others_sh = sh ? sh + row.begin + row.n0 : nullptr;
+                const Index* others = row.j + row.n0;
+                const std::uint8_t* others_sh = row.sh ? row.sh + row.n0 : nullptr;
                 std::uint32_t n1 = row.n1;
                 if (!vl->has_others(i)) {
                     // Its row holds fluid only (it was not fluid at the build): the other kinds'
@@ -585,14 +584,14 @@ void gather_batched(const CellList& cl, const Kernel& k) {
                             collect<kSimd>(nb.part[0], adj[q].f, adj[q].e, i, o, adj[q].d, wide,
                                            order, off, keep);
                             keep(nb.part[0]);
-                            if (sh) // the image each was found as
+                            if (periodic) // the image each was found as
                                 sc.cand_sh.resize(sc.cand.size(),
                                                   VerletList::shift_code(adj[q].shift));
                         }
                     n1 = static_cast<std::uint32_t>(sc.cand.size());
                     sc.cand.resize(n1 + NeighborBatch::kLanes, Index(0)); // whole vectors
                     others = sc.cand.data();
-                    others_sh = sh ? sc.cand_sh.data() : nullptr;
+                    others_sh = periodic ? sc.cand_sh.data() : nullptr;
                 }
                 nb.part[1].n = 0;
                 collect_listed<kSimd>(nb.part[1], others, others_sh, n1, xi, pos, L, r2max, flush1);

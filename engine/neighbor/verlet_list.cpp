@@ -14,6 +14,17 @@
 
 namespace sabo {
 
+struct VerletList::Buffers {
+    struct Buffer {
+        std::vector<Index> j;
+        std::vector<std::uint8_t> sh;
+    };
+    tbb::enumerable_thread_specific<Buffer> per_thread;
+};
+
+VerletList::VerletList() : buffers_(std::make_unique<Buffers>()) {}
+VerletList::~VerletList() = default;
+
 void VerletList::configure(double radius, double skin) {
     if (!(radius > 0) || !(skin > 0))
         throw Error("the neighbour list needs a radius and a skin above zero");
@@ -23,8 +34,11 @@ void VerletList::configure(double radius, double skin) {
 }
 
 std::size_t VerletList::bytes() const {
-    return rows_.capacity() * sizeof(Row) + entries_.capacity() * sizeof(Index) +
-           shift_.capacity() + xb_.capacity() * sizeof(Vec3d) + code_.capacity();
+    std::size_t b = 0;
+    for (const auto& buf : buffers_->per_thread)
+        b += buf.j.capacity() * sizeof(Index) + buf.sh.capacity();
+    return b + rows_.capacity() * sizeof(Row) + at_.capacity() * sizeof(std::uint64_t) +
+           xb_.capacity() * sizeof(Vec3d) + code_.capacity();
 }
 
 namespace {
@@ -116,17 +130,19 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
     const auto& per = cl.grid().domain().periodic;
     const bool periodic = per[0] || per[1] || per[2];
 
-    // One search: each thread appends the rows it builds to a buffer of its own (row.begin is
-    // then the offset in it, `owner` the buffer), and the buffers are copied into one array.
-    // Where a row lies depends on the schedule, what it holds does not.
-    struct Buffer {
-        std::vector<Index> j;
-        std::vector<std::uint8_t> sh;
-    };
-    tbb::enumerable_thread_specific<Buffer> buffers;
+    // One search: each thread appends the rows it builds to a buffer of its own (at_[i] is
+    // the offset of row i in it, owner[i] the buffer), kept with its capacity from build to
+    // build; the rows then point into the buffers. Where a row lies depends on the schedule,
+    // what it holds does not.
+    using Buffer = Buffers::Buffer;
+    for (Buffer& b : buffers_->per_thread) {
+        b.j.clear();
+        b.sh.clear();
+    }
+    at_.assign(n, 0);
     std::vector<Buffer*> owner(n, nullptr);
     for_cells(cl, [&](const tbb::blocked_range<std::size_t>& r) {
-        Buffer& buf = buffers.local();
+        Buffer& buf = buffers_->per_thread.local();
         auto part = std::make_unique<NeighborBatch::Part>();
         AdjacentCell adj[27];
         for (std::size_t c = r.begin(); c < r.end(); ++c) {
@@ -143,7 +159,7 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
                     na = cl.adjacent(c, adj);
                 Row& row = rows_[i];
                 owner[i] = &buf;
-                row.begin = buf.j.size();
+                at_[i] = buf.j.size();
                 auto flush = [&](NeighborBatch::Part& p) {
                     buf.j.insert(buf.j.end(), p.j, p.j + p.n);
                     p.n = 0;
@@ -163,7 +179,7 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
                         }
                     }
                     flush(*part); // part 1 follows part 0
-                    const auto got = static_cast<std::uint32_t>(buf.j.size() - row.begin);
+                    const auto got = static_cast<std::uint32_t>(buf.j.size() - at_[i]);
                     if (which == 0)
                         row.n0 = got;
                     else
@@ -172,33 +188,21 @@ void VerletList::build(const CellList& cl, std::span<const Vec3d> pos,
             }
         }
     });
-    std::vector<Buffer*> list;
-    std::vector<std::uint64_t> base;
-    std::uint64_t total = 0;
-    for (Buffer& b : buffers) {
-        list.push_back(&b);
-        base.push_back(total);
-        total += b.j.size();
-    }
-    entries_.resize(total + kPad);
-    std::fill(entries_.begin() + std::ptrdiff_t(total), entries_.end(), Index(0));
-    if (periodic)
-        shift_.assign(total + kPad, std::uint8_t(13)); // 13: no shift
-    else
-        shift_.clear();
-    tbb::parallel_for(std::size_t(0), list.size(), [&](std::size_t k) {
-        std::copy(list[k]->j.begin(), list[k]->j.end(), entries_.begin() + std::ptrdiff_t(base[k]));
+    entries_ = 0;
+    for (Buffer& b : buffers_->per_thread) {
+        entries_ += b.j.size();
+        b.j.resize(b.j.size() + kPad, Index(0)); // whole vectors at a row's end
         if (periodic)
-            std::copy(list[k]->sh.begin(), list[k]->sh.end(),
-                      shift_.begin() + std::ptrdiff_t(base[k]));
-    });
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
-            for (std::size_t i = r.begin(); i < r.end(); ++i)
-                if (owner[i])
-                    rows_[i].begin += base[std::size_t(
-                        std::find(list.begin(), list.end(), owner[i]) - list.begin())];
-        });
+            b.sh.resize(b.j.size(), std::uint8_t(13)); // 13: no shift
+    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                          for (std::size_t i = r.begin(); i < r.end(); ++i)
+                              if (const Buffer* b = owner[i]) {
+                                  rows_[i].j = b->j.data() + at_[i];
+                                  rows_[i].sh = periodic ? b->sh.data() + at_[i] : nullptr;
+                              }
+                      });
     valid_ = true;
     generation_ = generation;
 }

@@ -17,6 +17,7 @@
 #include "neighbor/cell_list.hpp"
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -27,11 +28,18 @@ class StateReader;
 
 class VerletList {
 public:
-    /// One particle's neighbours: entries [begin, begin + n0) are fluid, then n1 others.
+    VerletList();
+    ~VerletList();
+    /// One particle's neighbours: j[0, n0) are fluid, then n1 others; sh (with a periodic
+    /// axis, else null) the image each was found as, shift_code(s) of the shift s added to the
+    /// neighbour's position. Readable up to kPad entries past the row's end (index 0), so SIMD
+    /// loops may load whole vectors.
     struct Row {
-        std::uint64_t begin = 0;
+        const Index* j = nullptr;
+        const std::uint8_t* sh = nullptr;
         std::uint32_t n0 = 0, n1 = 0;
     };
+    static constexpr std::size_t kPad = 16;
     /// What a row's build saw of a particle: not binned, or its kind.
     static constexpr std::uint8_t kUnbinned = 0xfe;
 
@@ -58,13 +66,7 @@ public:
     /// Rows: one per particle of the store at the build.
     std::size_t size() const { return rows_.size(); }
     const Row& row(Index i) const { return rows_[i]; }
-    /// Particle i's entries: row(i).begin onwards. Readable up to kPad past the last row's end
-    /// (index 0), so SIMD loops may load whole vectors.
-    const Index* entries() const { return entries_.data(); }
-    static constexpr std::size_t kPad = 16;
-    /// With a periodic axis: per entry the image it was found as, shift_code(s) of the shift
-    /// s (what to add to the neighbour's position, -L, 0 or L per axis); null without one.
-    const std::uint8_t* shifts() const { return shift_.empty() ? nullptr : shift_.data(); }
+    /// The image code of a shift s (-L, 0 or L per axis).
     static std::uint8_t shift_code(const Vec3d& s) {
         auto c = [](double v) { return v < 0 ? 0 : v > 0 ? 2 : 1; };
         return static_cast<std::uint8_t>(c(s[0]) + 3 * c(s[1]) + 9 * c(s[2]));
@@ -85,7 +87,7 @@ public:
     std::uint64_t rebuilds() const { return rebuilds_; }
     /// Half-steps whose cells were refreshed instead of binned (refresh_cells).
     std::uint64_t refreshes() const { return refreshes_; }
-    std::uint64_t entry_count() const { return entries_.empty() ? 0 : entries_.size() - kPad; }
+    std::uint64_t entry_count() const { return entries_; }
     std::size_t bytes() const;
 
     /// The list's state for a checkpoint: the positions and kinds of its last build, and
@@ -122,10 +124,14 @@ private:
     std::uint64_t bin_id_ = kNoBinning; ///< CellList::builds() of the cells the list was built on
     bool loaded_cells_of_build_ = false;
     std::vector<Row> rows_;
-    std::vector<Index> entries_;
-    std::vector<std::uint8_t> shift_; ///< per entry, with a periodic axis
-    std::vector<Vec3d> xb_;           ///< positions at the build
-    std::vector<std::uint8_t> code_;  ///< kind at the build, kUnbinned for unbinned
+    std::vector<std::uint64_t> at_; ///< at a build: each row's offset in its buffer
+    /// The rows' entries: per thread of the last build, one buffer its rows were appended to,
+    /// kept with its capacity for the next build.
+    struct Buffers;
+    std::unique_ptr<Buffers> buffers_;
+    std::uint64_t entries_ = 0;
+    std::vector<Vec3d> xb_;          ///< positions at the build
+    std::vector<std::uint8_t> code_; ///< kind at the build, kUnbinned for unbinned
     std::span<const Vec3d> pos_;
 };
 
