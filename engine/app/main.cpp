@@ -305,6 +305,10 @@ int main(int argc, char** argv) {
                 const auto& g = sim.grid().dims();
                 std::printf("\ncells: %d x %d x %d of %.4g m\n", g[0], g[1], g[2],
                             sim.grid().cell_size()[0]);
+                if (const VerletList* vl = sim.neighbor_list())
+                    std::printf("neighbours: lists with a skin of %.4g m (case.neighbor_list), "
+                                "rebuilt as particles move; about 4 B per listed neighbour\n",
+                                vl->skin());
                 const double dt = *sim.global("dt_initial");
                 std::printf("initial dt: %.4g s, about %.0f steps to t = %g s\n", dt,
                             sim.end_time() / dt, sim.end_time());

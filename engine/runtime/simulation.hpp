@@ -59,6 +59,8 @@ public:
     const ParticleStore& store() const { return store_; }
     const Domain& domain() const { return domain_; }
     const CellGrid& grid() const { return grid_; }
+    /// The neighbour lists (case.neighbor_list = "verlet"), or null.
+    const VerletList* neighbor_list() const { return verlet_.get(); }
     /// The cell list, outside the step graph (a node reads it as "struct:cell_list", through
     /// cell_list(); the checked build refuses this during a step).
     const CellList& cells() const {

@@ -57,6 +57,10 @@ CASES = [
                          "--set", "blocks.subcycle=true"]),
     ("pier_coarse", [case("pier", "coarse.toml"), "--steps", "30"]),
     ("valley_coarse", [case("valley", "coarse.toml"), "--steps", "20"]),
+    # The neighbour lists (as the full valley runs): their rebuilds, refreshed cells and the
+    # passes over them, with the blocks' contacts and the bonds on the refreshed cells.
+    ("valley_coarse_verlet", [case("valley", "coarse.toml"), "--steps", "20",
+                              "--set", "case.neighbor_list=verlet"]),
     ("column_collapse", [case("column_collapse"), "--steps", "20"]),
     ("poiseuille_implicit", [case("poiseuille", "coarse.toml"), "--steps", "30",
                              "--set", "fluid.rheology.viscous=implicit"]),
