@@ -346,7 +346,7 @@ inline void pad(NeighborBatch::Part& part, Index i) {
 /// `part`, as collect does from the cells: dx = (x_i - x_j) - shift in double, rounded to float
 /// (seen from j the same operands give exactly -dx), r2 from the float components; full parts
 /// handed to flush(part) at the same points (before a group of kLanes entries, once the part
-/// holds more than kCap - kLanes). sh: the entries' image codes (VerletList::shifts) in a
+/// holds more than kCap - kLanes). sh: the entries' image codes (VerletList::Row::sh) in a
 /// domain of lengths L, or null. kSimd: eight at a time (AVX2 gathers of the positions; a
 /// periodic row takes the scalar loop); both forms give the same entries, bit for bit.
 template <bool kSimd, class Flush>
@@ -356,7 +356,7 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
 #if defined(__AVX2__)
     if constexpr (kSimd)
         if (!sh) {
-            constexpr int L = NeighborBatch::kLanes;
+            constexpr int W = NeighborBatch::kLanes; // (L is the domain)
             static_assert(sizeof(Vec3d) == 3 * sizeof(double), "positions are packed triples");
             const double* base = pos[0].data();
             const __m256d xx = _mm256_set1_pd(xi[0]), xy = _mm256_set1_pd(xi[1]),
@@ -376,8 +376,8 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
                 return _mm256_set_m128(h, l);
             };
             int m = part.n; // in a register, as in collect
-            for (std::uint32_t s = 0; s < n; s += L) {
-                if (m > NeighborBatch::kCap - L) {
+            for (std::uint32_t s = 0; s < n; s += W) {
+                if (m > NeighborBatch::kCap - W) {
                     part.n = m;
                     flush(part);
                     m = part.n;

@@ -77,8 +77,7 @@ private:
 
 /// A pass of kernel k; finish() (what the node does after its pair loop) runs after the traversal.
 template <class Kernel, class Finish = void (*)()>
-std::unique_ptr<PairPass> make_pass(
-    Kernel k, Finish finish = [] {}) {
+std::unique_ptr<PairPass> make_pass(Kernel k, Finish finish = [] {}) {
     return std::make_unique<pair_pass_detail::KernelPass<Kernel, Finish>>(std::move(k),
                                                                           std::move(finish));
 }

@@ -366,20 +366,11 @@ void Simulation::check_health() {
                                      std::size_t, std::size_t);
         Test test = nullptr;
         switch (t) {
-        case FieldType::f32:
-            test = first_nonfinite<float, 1>;
-            break;
-        case FieldType::f64:
-            test = first_nonfinite<double, 1>;
-            break;
-        case FieldType::vec3f:
-            test = first_nonfinite<float, 3>;
-            break;
-        case FieldType::vec3d:
-            test = first_nonfinite<double, 3>;
-            break;
-        default:
-            break;
+        case FieldType::f32: test = first_nonfinite<float, 1>; break;
+        case FieldType::f64: test = first_nonfinite<double, 1>; break;
+        case FieldType::vec3f: test = first_nonfinite<float, 3>; break;
+        case FieldType::vec3d: test = first_nonfinite<double, 3>; break;
+        default: break;
         }
         if (!fld.stored() || !test)
             continue;
@@ -569,8 +560,7 @@ Snapshot Simulation::make_snapshot(bool copy) {
               [base, es, out_es, conv, from, owned](std::size_t r0, std::size_t m, std::byte* out) {
                   const std::vector<Index>& rw = *from;
                   for (std::size_t k = 0; k < m; ++k) {
-                      const std::byte* e =
-                          base + std::size_t(rw.empty() ? r0 + k : rw[r0 + k]) * es;
+                      const std::byte* e = base + std::size_t(rw.empty() ? r0 + k : rw[r0 + k]) * es;
                       if (conv)
                           conv(e, out + k * out_es);
                       else

@@ -73,10 +73,10 @@ std::array<std::uint64_t, 2> mdbc_walls(const CellList& cl, std::span<const Vec3
                 pressure[i] = eos_pressure(prm.eos_B, prm.rho0, prm.eos_gamma, rho[i]);
                 drho[i] = 0.0f;
                 if (prm.penetration) {
-                    const Vec3d vb =
-                        d.how == MdbcHow::none
-                            ? Vec3d::Zero()
-                            : mdbc_wall_velocity(vsum / sums.a(0, 0), ghost[i].cast<double>());
+                    const Vec3d vb = d.how == MdbcHow::none
+                                         ? Vec3d::Zero()
+                                         : mdbc_wall_velocity(vsum / sums.a(0, 0),
+                                                              ghost[i].cast<double>());
                     vel[i] = vb.cast<float>();
                 }
                 if (d.how != MdbcHow::none)

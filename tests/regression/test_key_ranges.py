@@ -27,6 +27,8 @@ cantilever = open(os.path.join(ROOT, "cases", "bonded_column", "cantilever.toml"
 dambreak = open(case("dambreak")).read()
 mdbc = open(case("still_tank", "mdbc.toml")).read()  # [boundary] condition = "mdbc"
 valley = open(os.path.join(ROOT, "cases", "valley", "coarse.toml")).read()
+# The neighbour lists' key (read with case.neighbor_list = "verlet" only).
+tank_lists = tank.replace("[case]\n", '[case]\nneighbor_list = "verlet"\n', 1)
 shutil.copy(os.path.join(ROOT, "cases", "valley", "valley.asc"), tmp)  # the terrain it reads
 # The dam break with its obstacle as a mesh (a box as an ASCII STL, in tmp beside the case).
 with open(os.path.join(tmp, "obstacle.stl"), "w") as f:
@@ -80,6 +82,7 @@ BAD = [
     (tank, "[case]", "sort_interval", "0", ">= 1"),
     (tank, "[case]", "max_particles", "-5", ">= 0"),
     (tank, "[case]", "max_excluded_fraction", "1.5", "in [0, 1]"),
+    (tank_lists, "[case]", "neighbor_skin", "1.5", "in (0, 1]"),
     (tank, "[sph]", "dp", "inf", "finite"),
     (tank, "[sph]", "coefh", "10.0", "in [0.5, 4]"),
     (tank, "[sph]", "gamma", "0.5", "in [1, 10]"),
