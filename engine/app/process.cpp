@@ -104,8 +104,13 @@ std::vector<std::string> pvpython_command(const std::filesystem::path& dir,
         return {};
     }
     std::vector<std::string> cmd;
+    // xvfb-run -a takes the first display number without a lock file from 99 on: two sabo
+    // processes rendering at once (a sweep, the pier test's two runs) could both take the same
+    // one, and the second pvpython then aborts on the first's server. Each process starts its
+    // search at a number of its own (-n before -a: xvfb-run reads its options in order).
     if (!xvfb.empty())
-        cmd = {xvfb, "-a", "-s", "-screen 0 1280x1024x24"};
+        cmd = {xvfb, "-n", std::to_string(100 + getpid() % 20000), "-a", "-s",
+               "-screen 0 1280x1024x24"};
     else if (!std::getenv("DISPLAY")) {
         why = "xvfb-run (Debian: xvfb) is not installed and there is no display";
         return {};
@@ -125,9 +130,20 @@ bool run_paraview(const std::filesystem::path& dir, const std::vector<std::strin
         log::warn("no {}: {}", what, why);
         return false;
     }
-    if (run_child(cmd, log) == 0)
-        return true;
-    log::warn("no {} (pvpython failed; see {})", what, log.string());
+    // ParaView under Xvfb now and then aborts while it opens its window (SIGABRT in
+    // vtkXOpenGLRenderWindow::WindowInitialize, seen about once in four pier tests, where two
+    // runs render at once): a crash by a signal is tried again, twice; a script's own error is
+    // not.
+    int rc = 0;
+    for (int attempt = 1; attempt <= 3; ++attempt) {
+        rc = run_child(cmd, log);
+        if (rc == 0)
+            return true;
+        if (rc <= 128)
+            break;
+        log::info("{}: pvpython ended by signal {} (attempt {} of 3)", what, rc - 128, attempt);
+    }
+    log::warn("no {} (pvpython failed with exit code {}; see {})", what, rc, log.string());
     return false;
 }
 

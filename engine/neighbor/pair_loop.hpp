@@ -34,7 +34,10 @@
 //              float radius2() const; };        // the cut-off, r2 < radius2 in float
 // batch() may be called several times for one i and part (a long list is handed over in
 // pieces); the pieces, their order and their padding depend only on the particles, not on the
-// threads.
+// threads. With a neighbour list attached to the cells (CellList::verlet(), case.neighbor_list =
+// "verlet") the batches come from the particles' rows instead, with separations from the
+// positions: a node that runs a batched pass then reads position (sph.forces, hbp.strain_rate
+// and blocks.fluid declare it).
 #pragma once
 #include "neighbor/cell_list.hpp"
 #include "neighbor/verlet_list.hpp"
