@@ -245,6 +245,24 @@ struct LeftPack {
     }
 };
 inline constexpr LeftPack kLeftPack{};
+
+/// Appends the lanes of (j, x, y, z, r2) that `keep` selects to part at n, packed to the front
+/// (the lanes past them are written too and overwritten later); returns the new count. No
+/// branch on an empty mask: about half the candidate vectors hold no neighbour, in no pattern a
+/// predictor learns, and the stores cost less than the mispredictions.
+inline int append_kept(NeighborBatch::Part& part, int n, __m256 keep, __m256i j, __m256 x,
+                       __m256 y, __m256 z, __m256 r2) {
+    const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
+    const __m256i perm = _mm256_cvtepu8_epi32(
+        _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + n),
+                        _mm256_permutevar8x32_epi32(j, perm));
+    _mm256_storeu_ps(part.dx + n, _mm256_permutevar8x32_ps(x, perm));
+    _mm256_storeu_ps(part.dy + n, _mm256_permutevar8x32_ps(y, perm));
+    _mm256_storeu_ps(part.dz + n, _mm256_permutevar8x32_ps(z, perm));
+    _mm256_storeu_ps(part.r2 + n, _mm256_permutevar8x32_ps(r2, perm));
+    return n + std::popcount(mask);
+}
 #endif
 
 #if defined(__AVX2__)
@@ -292,18 +310,7 @@ inline void collect(NeighborBatch::Part& part, std::uint32_t b, std::uint32_t e,
             const __m256 keep =
                 _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
                               _mm256_castsi256_ps(_mm256_and_si256(in_range, not_self)));
-            // No branch on an empty mask: about half the candidate vectors hold no neighbour,
-            // in no pattern a predictor learns, and the stores cost less than the mispredictions.
-            const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
-            const __m256i perm = _mm256_cvtepu8_epi32(
-                _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + n),
-                                _mm256_permutevar8x32_epi32(j, perm));
-            _mm256_storeu_ps(part.dx + n, _mm256_permutevar8x32_ps(x, perm));
-            _mm256_storeu_ps(part.dy + n, _mm256_permutevar8x32_ps(y, perm));
-            _mm256_storeu_ps(part.dz + n, _mm256_permutevar8x32_ps(z, perm));
-            _mm256_storeu_ps(part.r2 + n, _mm256_permutevar8x32_ps(r2, perm));
-            n += std::popcount(mask);
+            n = append_kept(part, n, keep, j, x, y, z, r2);
         }
         part.n = n;
         return;
@@ -396,16 +403,7 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
                 const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n - s)), lane);
                 const __m256 keep = _mm256_and_ps(_mm256_cmp_ps(r2, rmax, _CMP_LT_OQ),
                                                   _mm256_castsi256_ps(in_range));
-                const unsigned mask = static_cast<unsigned>(_mm256_movemask_ps(keep));
-                const __m256i perm = _mm256_cvtepu8_epi32(
-                    _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kLeftPack.idx[mask])));
-                _mm256_storeu_si256(reinterpret_cast<__m256i*>(part.j + m),
-                                    _mm256_permutevar8x32_epi32(j, perm));
-                _mm256_storeu_ps(part.dx + m, _mm256_permutevar8x32_ps(x, perm));
-                _mm256_storeu_ps(part.dy + m, _mm256_permutevar8x32_ps(y, perm));
-                _mm256_storeu_ps(part.dz + m, _mm256_permutevar8x32_ps(z, perm));
-                _mm256_storeu_ps(part.r2 + m, _mm256_permutevar8x32_ps(r2, perm));
-                m += std::popcount(mask);
+                m = append_kept(part, m, keep, j, x, y, z, r2);
             }
             part.n = m;
             return;
