@@ -357,7 +357,7 @@ inline void pad(NeighborBatch::Part& part, Index i) {
 /// (seen from j the same operands give exactly -dx), r2 from the float components; full parts
 /// handed to flush(part) at the same points (before a group of kLanes entries, once the part
 /// holds more than kCap - kLanes). sh: the entries' image codes (VerletList::Row::sh) in a
-/// domain of lengths L, or null. kSimd: eight at a time (AVX2 gathers of the positions; a
+/// domain of lengths L, or null. kSimd: eight at a time (AVX2, the positions loaded per particle; a
 /// periodic row takes the scalar loop); both forms give the same entries, bit for bit.
 template <bool kSimd, class Flush>
 inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const std::uint8_t* sh,
@@ -373,17 +373,22 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
                           xz = _mm256_set1_pd(xi[2]);
             const __m256 rmax = _mm256_set1_ps(r2max);
             const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-            // One component of eight neighbours: x_i - x_j in double, then float.
-            // (The masked gather with every lane set: the plain one's undefined source trips GCC
-            // 12's uninitialised-value warning.)
-            const __m256d all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-            auto gather = [&](const double* b, __m128i idx) {
-                return _mm256_mask_i32gather_pd(_mm256_setzero_pd(), b, idx, all, 8);
-            };
-            auto component = [&](__m128i lo, __m128i hi, const double* b, __m256d xc) {
-                const __m128 l = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, lo)));
-                const __m128 h = _mm256_cvtpd_ps(_mm256_sub_pd(xc, gather(b, hi)));
-                return _mm256_set_m128(h, l);
+            // x_i - x_j of four neighbours in double, then float, one vector per component.
+            // The positions are loaded one particle at a time (x and y as a pair, z alone) and
+            // transposed: hardware gathers were slower than these loads on the machines sabo
+            // is measured on (AMD EPYC), and no load reads past a particle's own triple.
+            auto four = [&](const Index* jj, __m128& x, __m128& y, __m128& z) {
+                const double* p0 = base + 3 * std::size_t(jj[0]);
+                const double* p1 = base + 3 * std::size_t(jj[1]);
+                const double* p2 = base + 3 * std::size_t(jj[2]);
+                const double* p3 = base + 3 * std::size_t(jj[3]);
+                const __m256d t0 = _mm256_set_m128d(_mm_loadu_pd(p2), _mm_loadu_pd(p0));
+                const __m256d t1 = _mm256_set_m128d(_mm_loadu_pd(p3), _mm_loadu_pd(p1));
+                const __m256d zz = _mm256_set_m128d(_mm_loadh_pd(_mm_load_sd(p2 + 2), p3 + 2),
+                                                    _mm_loadh_pd(_mm_load_sd(p0 + 2), p1 + 2));
+                x = _mm256_cvtpd_ps(_mm256_sub_pd(xx, _mm256_unpacklo_pd(t0, t1)));
+                y = _mm256_cvtpd_ps(_mm256_sub_pd(xy, _mm256_unpackhi_pd(t0, t1)));
+                z = _mm256_cvtpd_ps(_mm256_sub_pd(xz, zz));
             };
             int m = part.n; // in a register, as in collect
             for (std::uint32_t s = 0; s < n; s += W) {
@@ -393,11 +398,14 @@ inline void collect_listed(NeighborBatch::Part& part, const Index* ent, const st
                     m = part.n;
                 }
                 const __m256i j = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(ent + s));
-                const __m256i j3 = _mm256_add_epi32(_mm256_slli_epi32(j, 1), j);
-                const __m128i lo = _mm256_castsi256_si128(j3), hi = _mm256_extracti128_si256(j3, 1);
-                const __m256 x = component(lo, hi, base, xx);
-                const __m256 y = component(lo, hi, base + 1, xy);
-                const __m256 z = component(lo, hi, base + 2, xz);
+                // Lanes past the row's end read the row's padding (index 0, a valid particle)
+                // and are dropped by in_range.
+                __m128 xl, yl, zl, xh, yh, zh;
+                four(ent + s, xl, yl, zl);
+                four(ent + s + 4, xh, yh, zh);
+                const __m256 x = _mm256_set_m128(xh, xl);
+                const __m256 y = _mm256_set_m128(yh, yl);
+                const __m256 z = _mm256_set_m128(zh, zl);
                 const __m256 r2 = _mm256_add_ps(
                     _mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)), _mm256_mul_ps(z, z));
                 const __m256i in_range = _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n - s)), lane);
