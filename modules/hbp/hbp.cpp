@@ -205,8 +205,10 @@ public:
         velocity_n_ = d.field("velocity_n", {.type = FieldType::vec3f});
         // The corrector's base velocity is v^n, which the predictor saves (velocity_n).
         d.node("viscous_solve", stage::kForces + 3)
-            .reads(struct_res("hbp.viscous_system"))
+            .writes(struct_res("hbp.viscous_system"))
             .reads(field_res("kind"))
+            .reads(field_res("viscosity"))
+            .reads(field_res("rho"))
             .reads(field_res("velocity"))
             .reads(field_res("velocity_n"))
             .reads(global_res("dt"))
@@ -396,8 +398,7 @@ private:
                     s.begin_build();
                     gather_batched(c.read(sim_->cell_list()), k);
                 }
-                finish_rows(s, c.read<float>(viscosity_), c.read<float>(rho_));
-                strain_rate_end(c);
+                strain_rate_end(c); // the solve finishes the rows (viscous_solver.hpp)
             });
         }
         return make_pass(make(std::false_type{}), [this, &c] { strain_rate_end(c); });
@@ -485,17 +486,24 @@ private:
         auto accel = c.write<Vec3f>(accel_);
         auto vvel = c.write<Vec3f>(viscous_velocity_);
         auto vacc = c.write<Vec3f>(viscous_accel_);
-        const ViscousSystem& s = c.read(sys_);
+        ViscousSystem& s = c.write(sys_);
+        const auto eta = c.read<float>(viscosity_);
+        const auto rho = c.read<float>(rho_);
         const std::size_t n = s.rows();
         rhs_.resize(n);
         x_.resize(n);
+        eta_c_.resize(n);
+        rho_c_.resize(n);
         viscous_detail::pfor(n, [&](std::size_t a) {
             const Index i = s.particle[a];
             const Vec3f& base = pred ? vel[i] : vel_n[i];
             rhs_[a] = base.cast<double>() + cdt * accel[i].cast<double>();
             x_[a] = rhs_[a] + cdt * vacc[i].cast<double>();
+            eta_c_[a] = eta[i];
+            rho_c_[a] = rho[i];
         });
-        const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_, work_);
+        const SolveResult r = solve_viscous(s, cdt, rhs_, x_, tolerance_, max_iterations_, work_,
+                                            RowFinish{eta_c_, rho_c_});
         Solver& stats = c.write(solver_);
         stats.total.add(r);
         stats.interval.add(r);
@@ -535,11 +543,12 @@ private:
     double tolerance_ = 1e-6;
     int max_iterations_ = 500;
     double dp_ = 1;
-    // What the nodes share, each reached through its handle (struct:hbp.*). rhs_, x_ and
-    // work_ are hbp.viscous_solve's own scratch.
+    // What the nodes share, each reached through its handle (struct:hbp.*). rhs_, x_, eta_c_,
+    // rho_c_ and work_ are hbp.viscous_solve's own scratch.
     ViscousSystem sys_own_;
     Shared<ViscousSystem> sys_{struct_res("hbp.viscous_system"), sys_own_};
     std::vector<Vec3d> rhs_, x_;
+    std::vector<float> eta_c_, rho_c_; ///< the rows' viscosity and density, compact numbering
     SolverWork work_;
     /// Solves over the run and since the last sample (viscous_solver.csv).
     struct Solver {

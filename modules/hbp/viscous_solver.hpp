@@ -13,6 +13,7 @@
 // (ghost velocity 2 v_w - v_a). k_ab = k_ba to the bit (every operation is commutative), so the
 // matrix M = I + c (diag(kdiag) - K) is symmetric positive definite for c > 0.
 #pragma once
+#include "core/error.hpp"
 #include "core/types.hpp"
 
 #include <tbb/parallel_for.h>
@@ -44,6 +45,8 @@ struct ViscousSystem {
     std::atomic<std::uint64_t> used{0}; ///< entries reserved (may exceed col.size(): see place)
     std::uint64_t build = 0;            ///< which build the threads' stretches belong to
     std::atomic<bool> overflow{false};  ///< a row did not fit: build again with more room
+    /// coef holds g_ab and kdiag the walls' part only (start_rows); the solve finishes them.
+    bool pending = false;
 
     /// Each thread fills rows into a stretch of its own, kStretch entries taken at a time:
     /// rows that one thread builds one after the other (neighbouring cells) lie side by side,
@@ -135,15 +138,28 @@ template <class F> void pfor(std::size_t n, F&& f) {
 }
 } // namespace viscous_detail
 
+/// What a solve finishes the rows with when they still hold g_ab (ViscousSystem::pending):
+/// the viscosity and density of each row's particle, in compact numbering.
+struct RowFinish {
+    std::span<const float> eta, rho;
+};
+
 /// Solves (diag(1 + c kdiag) - c K) x = b + c wall_rhs for x (x holds the initial guess) with
 /// a Jacobi-preconditioned conjugate gradient (the preconditioner is the diagonal: the Morris
 /// operator is isotropic, so its 3x3 diagonal blocks are multiples of I and block Jacobi is
 /// Jacobi). Converged when ||r|| <= tol ||rhs||. Bitwise the same for any thread count.
-inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::vector<Vec3d>& b,
+/// Rows still pending are finished (k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b), kdiag +=
+/// sum_b k_ab) in the first pass, which also forms the first residual: one pass over the
+/// entries instead of two.
+inline SolveResult solve_viscous(ViscousSystem& s, double c, const std::vector<Vec3d>& b,
                                  std::vector<Vec3d>& x, double tol, int max_iterations,
-                                 SolverWork& work) {
+                                 SolverWork& work, const RowFinish& finish = {}) {
     using namespace viscous_detail;
     const std::size_t n = s.rows();
+    if (s.pending && (finish.eta.size() != n || finish.rho.size() != n))
+        throw Error("solve_viscous: the rows are not finished and no viscosities were given");
+    const bool pending = s.pending;
+    s.pending = false;
     // Every entry below is written before it is read: no clearing.
     work.r.resize(n);
     work.p.resize(n);
@@ -158,30 +174,55 @@ inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::ve
             off += double(s.coef[e]) * v[s.col[e]];
         return Vec3d(d[a] * v[a] - c * off);
     };
-    // rhs, r = rhs - M x, z = r / d, p = z.
-    const double bb = dsum(n, [&](std::size_t a) {
-        d[a] = 1.0 + c * s.kdiag[a];
-        const Vec3d rhs = b[a] + c * s.wall_rhs[a];
-        q[a] = rhs; // q holds the right-hand side until the first product
-        return rhs.squaredNorm();
-    });
+    // One pass: the pending row's coefficients, the diagonal, rhs, r = rhs - M x, z = r / d,
+    // p = z, and the sums rhs.rhs, r.r and r.z (in the fixed chunks of dsum: each sum is the
+    // same bits as its own dsum would give).
+    struct Sums {
+        double bb = 0, rr = 0, rz = 0;
+    };
+    const Sums s0 = tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kGrain), Sums{},
+        [&](const tbb::blocked_range<std::size_t>& rg, Sums acc) {
+            for (std::size_t a = rg.begin(); a < rg.end(); ++a) {
+                if (pending) {
+                    const float eta_a = finish.eta[a], rho_a = finish.rho[a];
+                    const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
+                    double sum = 0;
+                    for (std::uint64_t e = e0; e < e1; ++e) {
+                        const std::uint32_t j = s.col[e];
+                        const float k =
+                            s.coef[e] * (eta_a + finish.eta[j]) / (rho_a * finish.rho[j]);
+                        s.coef[e] = k;
+                        sum += double(k);
+                    }
+                    s.kdiag[a] += sum;
+                }
+                d[a] = 1.0 + c * s.kdiag[a];
+                const Vec3d rhs = b[a] + c * s.wall_rhs[a];
+                acc.bb += rhs.squaredNorm();
+                r[a] = rhs - row_product(a, x);
+                acc.rr += r[a].squaredNorm();
+                p[a] = r[a] / d[a];
+                acc.rz += r[a].dot(p[a]);
+            }
+            return acc;
+        },
+        [](Sums u, const Sums& v) {
+            u.bb += v.bb;
+            u.rr += v.rr;
+            u.rz += v.rz;
+            return u;
+        },
+        tbb::simple_partitioner{});
     SolveResult res;
-    if (bb == 0) {
+    if (s0.bb == 0) {
         std::fill(x.begin(), x.end(), Vec3d::Zero());
         res.converged = true;
         return res;
     }
-    const double bnorm = std::sqrt(bb);
-    double rr = 0;
-    double rz = 0;
-    rr = dsum(n, [&](std::size_t a) {
-        r[a] = q[a] - row_product(a, x);
-        return r[a].squaredNorm();
-    });
-    rz = dsum(n, [&](std::size_t a) {
-        p[a] = r[a] / d[a];
-        return r[a].dot(p[a]);
-    });
+    const double bnorm = std::sqrt(s0.bb);
+    double rr = s0.rr;
+    double rz = s0.rz;
     for (;;) {
         res.residual = std::sqrt(rr) / bnorm;
         if (!std::isfinite(res.residual))
@@ -227,7 +268,7 @@ inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::ve
 }
 
 /// The same with vectors of its own (tests, single solves).
-inline SolveResult solve_viscous(const ViscousSystem& s, double c, const std::vector<Vec3d>& b,
+inline SolveResult solve_viscous(ViscousSystem& s, double c, const std::vector<Vec3d>& b,
                                  std::vector<Vec3d>& x, double tol, int max_iterations) {
     SolverWork work;
     return solve_viscous(s, c, b, x, tol, max_iterations, work);
@@ -249,6 +290,7 @@ inline void start_rows(ViscousSystem& s, std::span<const std::uint8_t> kind, dou
     s.row_len.resize(rows);
     s.kdiag.resize(rows);
     s.wall_rhs.resize(rows);
+    s.pending = true;
     s.begin_build();
     if (s.col.empty()) {
         // First build: room for 60 % of a full kernel sphere of fluid neighbours a row; a run
@@ -259,23 +301,6 @@ inline void start_rows(ViscousSystem& s, std::span<const std::uint8_t> kind, dou
         s.col.resize(need);
         s.coef.resize(need);
     }
-}
-
-/// The rows' coefficients k_ab = g_ab (eta_a + eta_b) / (rho_a rho_b) and the diagonal sums,
-/// once every viscosity of the half-step is known.
-inline void finish_rows(ViscousSystem& s, std::span<const float> eta, std::span<const float> rho) {
-    viscous_detail::pfor(s.rows(), [&](std::size_t a) {
-        const Index i = s.particle[a];
-        const std::uint64_t e0 = s.row_begin[a], e1 = e0 + s.row_len[a];
-        double sum = 0;
-        for (std::uint64_t e = e0; e < e1; ++e) {
-            const Index j = s.particle[s.col[e]];
-            const float k = s.coef[e] * (eta[i] + eta[j]) / (rho[i] * rho[j]);
-            s.coef[e] = k;
-            sum += double(k);
-        }
-        s.kdiag[a] += sum;
-    });
 }
 
 /// Counts of solves and iterations, the largest final residual, the last solve's figures.
