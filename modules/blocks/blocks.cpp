@@ -72,6 +72,13 @@ public:
         // DEM sub-cycle (PHYSICS.md §6 [choice]): the blocks move in sub-steps of their own
         // contact and bond time limit inside each fluid step, the fluid's force on them frozen.
         subcycle_ = sys_->subcycle = b.boolean("subcycle", false);
+        // With it, the contact candidates are searched again once a block point has travelled
+        // this far (in dp) from where they were found (dem_subcycle.hpp); 0: every half-step.
+        search_travel_ =
+            dp_ * b.number("search_travel",
+                           Range::ge(0).le(kSearchTravelMax).because(
+                               "dp; past it a pair about to touch may be no candidate"),
+                           kSearchTravel);
         int k = 0;
         for (auto& t : root.tables("structure")) {
             sys_->structures.push_back(read_structure(sim, t, k, *sys_));
@@ -181,7 +188,9 @@ public:
 
     void report(const Simulation& sim, toml::table& m) override {
         blocks::report(sim, *sys_, metrics_, peak_fluid_force_,
-                       subcycle_ ? std::optional(dem_.substeps_run()) : std::nullopt, m);
+                       subcycle_ ? std::optional(DemCounts{dem_.substeps_run(), searches_})
+                                 : std::nullopt,
+                       m);
     }
 
     /// What the module carries between steps (checkpoints). Contact candidates and springs
@@ -201,7 +210,11 @@ public:
         io("peak_fluid_force", m.peak_fluid_force_);
     }
 
-    void save_state(const Simulation&, StateWriter& w) const override {
+    void save_state(const Simulation& sim, StateWriter& w) const override {
+        // The candidates go on with the resumed run if they are those of the store's order.
+        w.put("found", std::uint8_t(ct_.found && ct_.found_generation == sim.store().generation()));
+        w.put("found_at", ct_.found_at);
+        w.put("contact_searches", searches_);
         w.put("bodies", sys_->bodies);
         w.put("wrench", sys_->wrench);
         ct_.put_packed(w, "candidates", ct_.cand, ct_.ncand);
@@ -211,7 +224,16 @@ public:
         metrics_.save(w);
     }
 
-    void load_state(Simulation&, const StateReader& r) override {
+    void load_state(Simulation& sim, const StateReader& r) override {
+        // A checkpoint without them (an earlier build's) has the candidates searched again.
+        std::uint8_t found = 0;
+        if (r.has("found")) {
+            r.get("found", found);
+            r.get("found_at", ct_.found_at);
+            r.get("contact_searches", searches_);
+        }
+        ct_.found = found != 0;
+        ct_.found_generation = sim.store().generation();
         std::vector<Body> bodies;
         r.get("bodies", bodies);
         r.expect_size("bodies", bodies, sys_->bodies.size());
@@ -282,30 +304,48 @@ private:
         ContactTables& ct = c.write(contacts_);
         const bool corr = c.phase() == Phase::corrector;
         const double dt = c.step().dt;
-        ct.frames.resize(bodies.size());
-        for (std::size_t b = 0; b < bodies.size(); ++b)
-            ct.frames[b] = bodies[b].turn().toRotationMatrix();
         const auto bid = c.read<std::int32_t>(block_id_);
         const auto id = c.read<ParticleId>(id_);
         const auto slots = block_particles(c);
-        const ContactKernel k{bodies,
-                              ct,
-                              c.read<std::uint8_t>(kind_),
-                              id,
-                              bid,
-                              c.read<std::int32_t>(slot_),
-                              c.read<Vec3d>(arm_),
-                              c.read<Vec3f>(normal_),
-                              c.read<Vec3d>(pos_),
-                              dp_,
-                              subcycle_,
-                              slots};
-        gather(c.read(sim_->cell_list()), c.read<Vec3d>(pos_), k);
+        const auto off = c.read<Vec3d>(offset_);
+        auto search = [&](ContactTables& into) {
+            into.frames.resize(bodies.size());
+            for (std::size_t b = 0; b < bodies.size(); ++b)
+                into.frames[b] = bodies[b].turn().toRotationMatrix();
+            const ContactKernel k{bodies,
+                                  into,
+                                  c.read<std::uint8_t>(kind_),
+                                  id,
+                                  bid,
+                                  c.read<std::int32_t>(slot_),
+                                  c.read<Vec3d>(arm_),
+                                  c.read<Vec3f>(normal_),
+                                  c.read<Vec3d>(pos_),
+                                  dp_,
+                                  subcycle_,
+                                  slots};
+            gather(c.read(sim_->cell_list()), c.read<Vec3d>(pos_), k);
+        };
         if (subcycle_) {
-            // The forces come in blocks.integrate's sub-steps; here only the travel limit.
+            // The forces come in blocks.integrate's sub-steps; here the candidates (kept while
+            // they cover the pairs in reach) and the travel limit.
             c.write(limit_) = DtLimit{travel_dt(*sys_, bodies, motion_.gravity, kTravel, cfl_), 0};
+            if (search_due(ct, c.generation(), bodies, slots, off, search_travel_)) {
+                search(ct);
+                found(ct, c.generation(), bodies, slots, off);
+                ++searches_;
+            } else {
+#ifdef SABO_CHECKED
+                // The checked build searches anyway: every pair a search finds in reach now
+                // must be among the kept candidates.
+                ContactTables fresh = ct;
+                search(fresh);
+                check_kept(ct, fresh, id, slots);
+#endif
+            }
             return;
         }
+        search(ct);
         const ContactPass pass{*sys_, bodies, ct, slots, id, bid, cfl_};
         c.write(limit_) = evaluate_contacts(pass, corr ? 0.5 * dt : 0, dt, corr);
     }
@@ -374,6 +414,28 @@ private:
                         c.write<Vec3d>(arm_), sim_->domain(), c.step().time);
     }
 
+#ifdef SABO_CHECKED
+    /// Every candidate of `fresh` (a search now) within reach (near: about to touch) is in
+    /// `kept` (the candidates of the last search), or the run stops naming the pair.
+    static void check_kept(const ContactTables& kept, const ContactTables& fresh,
+                           std::span<const ParticleId> id, std::span<const Index> slots) {
+        for (std::uint32_t s = 0; s < slots.size(); ++s)
+            for (int q = 0; q < fresh.ncand[s]; ++q) {
+                const Candidate& f = fresh.cand[fresh.at(s, q)];
+                if (!f.g.near())
+                    continue;
+                bool in = false;
+                for (int r = 0; r < kept.ncand[s] && !in; ++r)
+                    in = kept.cand[kept.at(s, r)].partner_id == f.partner_id;
+                if (!in)
+                    throw Error("blocks: the contact candidates kept since their search miss the "
+                                "pair of particles " +
+                                std::to_string(id[slots[s]]) + " and " +
+                                std::to_string(f.partner_id) + ", which are in reach");
+            }
+    }
+#endif
+
     /// Force of the walls on fluid and blocks in the latest half-step (with wall_force).
     Vec3d wall_total() const {
         Vec3d f = -walls_fluid_;
@@ -386,6 +448,7 @@ private:
     double dp_ = 0, cfl_ = 0.2, eta2_ = 0;
     bool wall_force_ = false, viscous_ = false, viscous_walls_ = false, implicit_viscous_ = false;
     bool subcycle_ = false;
+    double search_travel_ = 0; ///< m ([blocks] search_travel dp)
     SphParams sph_;
     FluidSetup fluid_; ///< what the fluid kernels need (set in declare(), with hbp's parameters)
     BlockSystem* sys_ = nullptr; ///< sim.shared<BlockSystem>("blocks")
@@ -405,6 +468,7 @@ private:
     Shared<DtLimit> limit_;
     Vec3d walls_fluid_ = Vec3d::Zero(), wall_impulse_ = Vec3d::Zero();
     double peak_fluid_force_ = 0;
+    std::uint64_t searches_ = 0; ///< contact candidate searches (blocks.contacts' gathers)
     /// What run.json reports of the structures (struct:blocks.metrics, written by
     /// blocks.integrate after each corrector, with peak_fluid_force_ and wall_impulse_).
     StructureMetrics metrics_;
@@ -499,6 +563,7 @@ void BlocksModule::declare(Declarations& d) {
         .reads(field_res("block_id"))
         .reads(field_res("block_slot"))
         .reads(field_res("block_arm"))
+        .reads(field_res("block_offset"))
         .reads(field_res("wall_normal"))
         .reads(field_res("id"))
         .reads(struct_res("blocks.bodies"))

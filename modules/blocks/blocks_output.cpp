@@ -72,7 +72,7 @@ void BlocksOutput::sample(Simulation& sim, const BlockSystem& sys,
 }
 
 void report(const Simulation& sim, const BlockSystem& sys, const StructureMetrics& metrics,
-            double peak_fluid_force, std::optional<std::uint64_t> dem_substeps, toml::table& m) {
+            double peak_fluid_force, std::optional<DemCounts> dem, toml::table& m) {
     toml::table blocks;
     double most = -1;
     int most_id = -1;
@@ -99,8 +99,10 @@ void report(const Simulation& sim, const BlockSystem& sys, const StructureMetric
         m.insert("max_block_displacement", most);
     }
     m.insert("peak_impact_force", peak_fluid_force);
-    if (dem_substeps)
-        m.insert("dem_substeps", std::int64_t(*dem_substeps)); // predictors' and correctors'
+    if (dem) {
+        m.insert("dem_substeps", std::int64_t(dem->substeps)); // predictors' and correctors'
+        m.insert("contact_searches", std::int64_t(dem->searches));
+    }
 
     const auto kind = sim.store().kinds();
     const auto pos = sim.store().positions();

@@ -33,9 +33,15 @@ private:
     CsvWriter blocks_csv_, forces_csv_;
 };
 
+/// What the DEM sub-cycle counts: sub-steps run (predictors' and correctors'), and searches
+/// of the contact candidates.
+struct DemCounts {
+    std::uint64_t substeps = 0, searches = 0;
+};
+
 /// run.json: per block its maxima and final position, the most moved block, the peak fluid
-/// force, the sub-steps run (with the sub-cycle) and the structures' metrics.
+/// force, the sub-cycle's counts (with it) and the structures' metrics.
 void report(const Simulation& sim, const BlockSystem& sys, const StructureMetrics& metrics,
-            double peak_fluid_force, std::optional<std::uint64_t> dem_substeps, toml::table& m);
+            double peak_fluid_force, std::optional<DemCounts> dem, toml::table& m);
 
 } // namespace sabo::blocks

@@ -236,16 +236,26 @@ inline ContactForce contact_force(const ContactLaw& law, const ContactGeometry& 
     return out;
 }
 
+/// The duration of a Hertz impact (PHYSICS.md §4), 3.21 (m*/k_n)^0.4 |vn|^-0.2, is
+/// hertz_time_of_key((m*/k_n)^2 / |vn|): the key grows with the duration, so the shortest of
+/// many contacts is the one of the smallest key, and a time-step limit over many contacts takes
+/// one pow instead of two per contact.
+inline double hertz_time_key(double mstar, double kn, double vn) {
+    const double r = mstar / kn;
+    return r * r / std::abs(vn);
+}
+inline double hertz_time_of_key(double key) { return 3.21 * std::pow(key, 0.2); }
+
 /// Duration of a Hertz impact at normal speed vn (PHYSICS.md §4): 3.21 (m*/k_n)^0.4 |vn|^-0.2.
 inline double hertz_contact_time(double mstar, double kn, double vn) {
-    return 3.21 * std::pow(mstar / kn, 0.4) * std::pow(std::abs(vn), -0.2);
+    return hertz_time_of_key(hertz_time_key(mstar, kn, vn));
 }
 
 /// The impact speed whose largest overlap is delta: a resting contact is as stiff as the
 /// impact that would press it that far, so the time-step limit of a contact at rest uses
-/// max(|v_n|, this) and stays finite.
+/// max(|v_n|, this) and stays finite. (delta^2.5 as delta^2 sqrt(delta): no pow.)
 inline double hertz_overlap_speed(double mstar, double kn, double delta) {
-    return std::sqrt(4.0 * kn * std::pow(delta, 2.5) / (5.0 * mstar));
+    return std::sqrt(4.0 * kn * (delta * delta * std::sqrt(delta)) / (5.0 * mstar));
 }
 
 } // namespace sabo

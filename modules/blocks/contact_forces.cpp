@@ -61,8 +61,7 @@ DtLimit evaluate_contacts(const ContactPass& p, double h_force, double h_keep, b
                     // the step resolves the impact from its start.
                     const double faces =
                         std::max(a.face, cd.body >= 0 ? bodies[cd.body].face : 0.0);
-                    const double tc = hertz_contact_time(mstar / faces, law.kn, vn);
-                    take(lim, tc / 40 * inv_cfl, p.id[i]);
+                    take(lim, hertz_time_key(mstar / faces, law.kn, vn), p.id[i]);
                     continue;
                 }
                 // The touching weight of the pair of bodies, as counted from the lower id's
@@ -87,7 +86,7 @@ DtLimit evaluate_contacts(const ContactPass& p, double h_force, double h_keep, b
                     keep[nkeep++] = {cd.partner_id, 0, cf.xi};
                 const double v =
                     std::max(std::abs(vn), hertz_overlap_speed(mstar, law.kn, cd.g.delta));
-                take(lim, hertz_contact_time(mstar, law.kn, v) / 40 * inv_cfl, p.id[i]);
+                take(lim, hertz_time_key(mstar, law.kn, v), p.id[i]);
             }
             if (keep_springs)
                 ct.nsprings[s] = nkeep; // the springs of the step are committed here only
@@ -99,6 +98,8 @@ DtLimit evaluate_contacts(const ContactPass& p, double h_force, double h_keep, b
     DtLimit lim;
     for (std::uint32_t s = 0; s < nslots; ++s)
         take(lim, ct.slot_limit[s].dt, ct.slot_limit[s].id);
+    // The shortest impact: the smallest key's (slot_limit holds keys, not durations).
+    lim.dt = hertz_time_of_key(lim.dt) / 40 * inv_cfl;
     return lim;
 }
 

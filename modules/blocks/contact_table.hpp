@@ -70,11 +70,18 @@ struct ContactTables {
     std::vector<int> nsprings;
     // Per slot.
     std::vector<Vec3d> force, wall; ///< contact force, its part from walls
-    std::vector<DtLimit> slot_limit;
+    std::vector<DtLimit> slot_limit; ///< the smallest hertz_time_key of the slot's contacts
     /// Per body, its rotation since t = 0 (the lattice axes of the contact geometry).
     std::vector<Eigen::Matrix3d> frames;
     /// Per pair of bodies (and body and walls), the touching weight (evaluate_contacts).
     std::vector<double> neff;
+    /// With the DEM sub-cycle the candidates are kept from search to search (blocks.contacts
+    /// searches again when they may no longer cover the pairs in reach): per slot, where its
+    /// point was at the last search; the store's generation then (a re-sort renumbers the
+    /// partners); whether there was one.
+    std::vector<Vec3d> found_at;
+    std::uint64_t found_generation = 0;
+    bool found = false;
 
     /// Entry q of surface slot s's row.
     std::size_t at(std::uint32_t s, int q) const {

@@ -10,6 +10,53 @@
 
 namespace sabo::blocks {
 
+namespace {
+/// Largest distance of a block point from where the candidates were found (found_at).
+double largest_travel(const ContactTables& ct, const std::vector<Body>& bodies,
+                      std::span<const Index> index, std::span<const Vec3d> offset) {
+    double d2 = 0;
+    for (const Body& b : bodies) {
+        const Eigen::Matrix3d Q = b.q.toRotationMatrix();
+        for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
+            d2 = std::max(d2, (b.R + Q * offset[index[s]] - ct.found_at[s]).squaredNorm());
+    }
+    return std::sqrt(d2);
+}
+/// The springs in use (each row's first count entries) from one table to another of the same
+/// rows: the rest of a row is never read, and copying it moved the whole table (48 entries a
+/// row) twice a half-step.
+void copy_springs(const ContactTables& ct, const std::vector<Spring>& from,
+                  const std::vector<int>& nfrom, std::vector<Spring>& to, std::vector<int>& nto) {
+    to.resize(from.size());
+    nto = nfrom;
+    for (std::size_t s = 0; s < nfrom.size(); ++s)
+        if (nfrom[s] > 0) {
+            const std::size_t k = ct.at(std::uint32_t(s), 0);
+            std::copy(from.begin() + std::ptrdiff_t(k), from.begin() + std::ptrdiff_t(k + nfrom[s]),
+                      to.begin() + std::ptrdiff_t(k));
+        }
+}
+} // namespace
+
+bool search_due(const ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
+                std::span<const Index> index, std::span<const Vec3d> offset, double travel) {
+    return travel == 0 || !ct.found || ct.found_generation != generation ||
+           ct.found_at.size() != index.size() ||
+           largest_travel(ct, bodies, index, offset) > travel;
+}
+
+void found(ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
+           std::span<const Index> index, std::span<const Vec3d> offset) {
+    ct.found_at.resize(index.size());
+    for (const Body& b : bodies) {
+        const Eigen::Matrix3d Q = b.q.toRotationMatrix();
+        for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
+            ct.found_at[s] = b.R + Q * offset[index[s]];
+    }
+    ct.found_generation = generation;
+    ct.found = true;
+}
+
 void DemSubcycle::initialize(const BlockSystem& sys, std::uint32_t nslots) {
     for (const auto& w : sys.wrench_sources)
         if (!w.substep || !w.begin || !w.end || !w.initial_limit)
@@ -35,15 +82,9 @@ void DemSubcycle::run(NodeContext& c, const BlockSystem& sys, BodyIntegrator& mo
     auto& bodies = t.bodies;
     ContactTables& ct = t.ct;
     const auto nslots = static_cast<std::uint32_t>(t.index.size());
-    // Where the block points were when the candidates were found (this half-step's start).
-    ref_.resize(nslots);
-    travel_.assign(bodies.size(), 0.0);
-    tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t bi) {
-        const Body& b = bodies[bi];
-        const Eigen::Matrix3d Q = b.q.toRotationMatrix();
-        for (std::uint32_t s = b.slot_begin; s < b.slot_end; ++s)
-            ref_[s] = b.R + Q * t.offset[t.index[s]];
-    });
+    if (!ct.found || ct.found_at.size() != nslots)
+        throw Error("blocks: the DEM sub-cycle ran before blocks.contacts found its candidates");
+    travel_.assign(nslots, 0.0);
     if (dem_dt_ == 0) {
         dem_dt_ = initial_contact_dt(sys, bodies, motion.gravity);
         for (const auto& w : sys.wrench_sources)
@@ -68,8 +109,7 @@ void DemSubcycle::run(NodeContext& c, const BlockSystem& sys, BodyIntegrator& mo
             b.omega = angular_velocity(b.moments, b.q, b.L);
         }
     }
-    saved_springs_ = ct.springs;
-    saved_nsprings_ = ct.nsprings;
+    copy_springs(ct, ct.springs, ct.nsprings, saved_springs_, saved_nsprings_);
     std::vector<const SourceWrench*> sources;
     for (auto& w : sys.wrench_sources) {
         w.begin(c);
@@ -104,21 +144,18 @@ void DemSubcycle::run(NodeContext& c, const BlockSystem& sys, BodyIntegrator& mo
         substeps_run_ += 1;
     }
     if (pred) {
-        ct.springs.swap(saved_springs_);
-        ct.nsprings.swap(saved_nsprings_);
+        copy_springs(ct, saved_springs_, saved_nsprings_, ct.springs, ct.nsprings);
     } else {
         if (std::isfinite(next_dem_dt_))
             dem_dt_ = next_dem_dt_;
         for (std::size_t bi = 0; bi < bodies.size(); ++bi)
             t.wrench[bi].F_wall = wall_mean_[bi];
     }
-    // The candidates were found at the half-step's start within sqrt(3) dp: a pair stays
-    // covered while neither point moved more than half of (sqrt(3) - 1) dp.
     const double moved = *std::max_element(travel_.begin(), travel_.end());
-    if (moved > 0.5 * (std::sqrt(3.0) - 1) * sys.dp)
+    if (moved > kCovered * sys.dp)
         throw Error("blocks: a block point moved " + std::to_string(moved / sys.dp) +
-                    " dp within one step of the DEM sub-cycle, more than its contact "
-                    "candidates cover (0.37 dp): lower [sph] cfl");
+                    " dp in the DEM sub-cycle since its contact candidates were found, more "
+                    "than they cover (0.37 dp): lower [sph] cfl");
     for (auto& w : sys.wrench_sources)
         w.end(c, !pred);
 }
@@ -126,20 +163,23 @@ void DemSubcycle::run(NodeContext& c, const BlockSystem& sys, BodyIntegrator& mo
 void DemSubcycle::refresh_candidates(const Tables& t, double dp) {
     const auto& bodies = t.bodies;
     ContactTables& ct = t.ct;
-    for (std::size_t b = 0; b < bodies.size(); ++b)
+    const auto nslots = static_cast<std::uint32_t>(t.index.size());
+    rot_.resize(bodies.size());
+    for (std::size_t b = 0; b < bodies.size(); ++b) {
         ct.frames[b] = bodies[b].turn().toRotationMatrix();
-    tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t A) {
-        const Body& a = bodies[A];
-        const Eigen::Matrix3d Q = a.q.toRotationMatrix();
-        for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s)
-            sub_arm_[s] = Q * t.offset[t.index[s]];
-    });
-    tbb::parallel_for(std::size_t(0), bodies.size(), [&](std::size_t A) {
-        const Body& a = bodies[A];
-        for (std::uint32_t s = a.slot_begin; s < a.slot_end; ++s) {
-            const Vec3d xk = a.R + sub_arm_[s];
-            const Vec3d vk = a.V + a.omega.cross(sub_arm_[s]);
-            travel_[A] = std::max(travel_[A], (xk - ref_[s]).norm());
+        rot_[b] = bodies[b].q.toRotationMatrix();
+    }
+    // One pass over the slots: a partner block point's arm is computed where it is needed, by
+    // the same expression as its own slot's (the same bits).
+    tbb::parallel_for(tbb::blocked_range<std::uint32_t>(0, nslots, 256), [&](const auto& r) {
+        for (std::uint32_t s = r.begin(); s < r.end(); ++s) {
+            const int A = t.bid[t.index[s]];
+            const Body& a = bodies[A];
+            const Vec3d arm = rot_[A] * t.offset[t.index[s]];
+            sub_arm_[s] = arm;
+            const Vec3d xk = a.R + arm;
+            const Vec3d vk = a.V + a.omega.cross(arm);
+            travel_[s] = std::max(travel_[s], (xk - ct.found_at[s]).norm());
             for (int q = 0; q < ct.ncand[s]; ++q) {
                 Candidate& cd = ct.cand[ct.at(s, q)];
                 if (cd.body < 0) {
@@ -148,9 +188,9 @@ void DemSubcycle::refresh_candidates(const Tables& t, double dp) {
                     cd.v = vk;
                 } else {
                     const Body& b = bodies[cd.body];
-                    const Vec3d& arm_l = sub_arm_[cd.partner_slot];
+                    const Vec3d arm_l = rot_[cd.body] * t.offset[t.index[cd.partner_slot]];
                     cd.g = block_contact(xk - (b.R + arm_l) + cd.shift,
-                                         ct.frames[std::min(int(A), cd.body)], dp);
+                                         ct.frames[std::min(A, cd.body)], dp);
                     cd.v = vk - (b.V + b.omega.cross(arm_l));
                 }
                 cd.active = cd.engaged();

@@ -13,9 +13,30 @@
 
 namespace sabo::blocks {
 
-/// With the DEM sub-cycle, the largest travel of a block point in one step (in dp), which
-/// keeps the contact candidates found at the step's start valid.
+/// With the DEM sub-cycle, the largest travel of a block point in one step (in dp; the travel
+/// limit of the step).
 inline constexpr double kTravel = 0.2;
+/// The candidates are the pairs within sqrt(3) dp at their search. blocks.contacts searches
+/// again before a half-step once a block point has travelled more than [blocks] search_travel
+/// dp from where they were found (or the store was re-sorted): with at most kTravel dp more in
+/// the step, two points have closed in by at most 2 (search_travel + kTravel) dp, so every pair
+/// within (1 + kApproach) dp, touching or about to, is still a candidate while search_travel is
+/// at most kSearchTravelMax. 0: a search before every half-step.
+inline constexpr double kSearchTravel = 0.1;
+inline constexpr double kSearchTravelMax = 0.5 * (1.7320508075688772 - 1 - kApproach) - kTravel;
+static_assert(kSearchTravel <= kSearchTravelMax);
+/// A touching pair (within dp) is covered while neither point travelled more than half of
+/// (sqrt(3) - 1) dp since the search: past it the sub-cycle stops with an error.
+inline constexpr double kCovered = 0.5 * (1.7320508075688772 - 1);
+
+/// Whether blocks.contacts must search the candidates before this half-step: none found yet,
+/// the store re-sorted since (generation), or a block point more than `travel` (m) from where
+/// they were found (a travel of 0: always).
+bool search_due(const ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
+                std::span<const Index> index, std::span<const Vec3d> offset, double travel);
+/// After a search: the points where the candidates were found.
+void found(ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
+           std::span<const Index> index, std::span<const Vec3d> offset);
 
 class DemSubcycle {
 public:
@@ -56,7 +77,6 @@ private:
     template <class IO, class Self> static void carried(IO io, Self& m) {
         io("step0", m.step0_);
         io("sub_arm", m.sub_arm_);
-        io("ref", m.ref_);
         io("wall_mean", m.wall_mean_);
         io("travel", m.travel_);
         io("dem_dt", m.dem_dt_);
@@ -80,9 +100,9 @@ private:
     long sub_steps_ = 1;                  ///< of the predictor; the corrector takes twice
     std::vector<State0> step0_;
     std::vector<Vec3d> sub_arm_;   ///< per slot, Q d_k at the sub-step's state
-    std::vector<Vec3d> ref_;       ///< per slot, the point where the candidates were found
     std::vector<Vec3d> wall_mean_; ///< per body, the corrector's mean wall contact force
-    std::vector<double> travel_;   ///< per body, the largest travel from ref_ in the sub-cycle
+    std::vector<double> travel_;   ///< per slot, its largest distance from ct.found_at
+    std::vector<Eigen::Matrix3d> rot_; ///< per body, the rotation of the sub-step's state
     std::uint64_t substeps_run_ = 0;
     std::vector<Spring> saved_springs_; ///< the springs at the half-step's start
     std::vector<int> saved_nsprings_;

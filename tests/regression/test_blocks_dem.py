@@ -92,6 +92,37 @@ for theta_deg, mu in ((30.0, 0.3), (20.0, 0.25), (30.0, 0.7)):
                 f"slope {theta_deg} deg, mu {mu} > tan: block holds (moves {moved / DP:.2e} dp "
                 "after 0.1 s, < 1e-3 dp)")
 
+# --- The DEM sub-cycle keeps the contact candidates from search to search ([blocks]
+# search_travel, 0.1 dp): the 30 deg, mu 0.3 slope sub-cycled slides as the law says, with its
+# candidates searched again as it travels, and as when they are searched before every half-step
+# (search_travel = 0; the two differ only in the order of a row's candidates, so in the last
+# bits of the sums). Break tried: without the travel test (a search only after a re-sort) the
+# block outran its candidates and the run stopped ("a block point moved 0.408969 dp in the DEM
+# sub-cycle since its contact candidates were found, more than they cover").
+th = math.radians(30.0)
+a_exp = G * (math.sin(th) - 0.3 * math.cos(th))
+runs = {}
+for travel in ("0.1", "0"):
+    d = dem_case(f"slope_subcycle_{travel}", ['min = [0.1, 0.1, 0.0]\nmax = [0.2, 0.2, 0.1]\n'
+                                              'floor_friction = 0.3'],
+                 gravity=(G * math.sin(th), 0.0, -G * math.cos(th)), end=0.3,
+                 extra=f"[blocks]\nsubcycle = true\nsearch_travel = {travel}\n")
+    runs[travel] = (block(d, 0), run_json(d))
+(b, j), (b0, j0) = runs["0.1"], runs["0"]
+sel = b["time_s"] >= 0.05
+a_fit = np.polyfit(b["time_s"][sel], b["vx_m_s"][sel], 1)[0]
+travelled = (b["x_m"][-1] - b["x_m"][0]) / DP
+searches, half_steps = j["metrics"]["contact_searches"], 2 * j["steps"]
+c.check(abs(a_fit / a_exp - 1) < 0.02 and travelled / 0.3 <= searches < half_steps / 2,
+        f"slope 30 deg, mu 0.3, sub-cycled: a = {a_fit:.4f} vs {a_exp:.4f} m/s^2 (2 %); "
+        f"{searches} candidate searches in {half_steps} half-steps over {travelled:.1f} dp "
+        f"(at least one per 0.3 dp: 0.1 dp + the step's 0.2 dp)")
+gap = (np.max(np.abs(b["x_m"] - b0["x_m"])) if len(b0["x_m"]) == len(b["x_m"]) else float("inf"))
+# 1e-9 dp: last-bit differences grown over the slide's 31 steps (measured 4e-10 dp).
+c.check(j0["metrics"]["contact_searches"] == 2 * j0["steps"] and gap < 1e-9 * DP,
+        f"search_travel = 0 searches before every half-step ({j0['metrics']['contact_searches']} "
+        f"in {j0['steps']} steps) and slides the same way (largest difference {gap / DP:.1e} dp)")
+
 # --- A block resting on a box obstacle, overhanging its edge: the edge is flat too ----------
 d = dem_case("on_box", ['min = [0.33, 0.1, 0.1]\nmax = [0.43, 0.2, 0.2]'],
              extra='[[boundary.box]]\nmin = [0.3, 0.1, 0.0]\nmax = [0.4, 0.2, 0.1]\n', end=0.3)

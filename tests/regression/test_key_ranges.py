@@ -116,6 +116,7 @@ BAD = [
     (valley, "[[boundary.terrain]]", "layers", "0", "in [1, 20]"),
     (dbmesh, "[[boundary.mesh]]", "scale", "0.0", "> 0"),
     (dbmesh, "[[boundary.mesh]]", "layers", "21", "in [0, 20]"),
+    (valley, "[blocks]", "search_travel", "0.2", "in [0, 0.116"),
     (bonded, "[[structure]]", "density", "0.0", "> 0"),
     (bonded, "[[structure]]", "E", "-1.0", "> 0"),
     (bonded, "[[structure]]", "nu", "0.5", "in [0, 0.5)"),
