@@ -61,6 +61,12 @@ public:
                 std::uint64_t generation);
     /// The particles were renumbered (a re-sort): the next update rebuilds.
     void invalidate() { valid_ = false; }
+    /// Whether the next update for pos and kind will rebuild the list (the engine re-sorts
+    /// the store just before such a rebuild: the re-sort then costs no rebuild of its own).
+    bool due(const Domain& dom, std::span<const Vec3d> pos, std::span<const std::uint8_t> kind,
+             std::uint64_t generation) const {
+        return !current(pos, generation) || check(dom, pos, kind).stale;
+    }
 
     bool valid() const { return valid_; }
     /// Rows: one per particle of the store at the build.

@@ -420,8 +420,20 @@ void Simulation::check_excluded() const {
 
 void Simulation::one_step() {
     const std::int64_t t0 = now_ns();
-    if (step_ % sort_interval_ == 0)
+    // Every sort_interval steps the store is re-sorted. With a neighbour list the re-sort
+    // waits (at most one more interval) for a step whose start rebuilds the list anyway:
+    // re-sorting renumbers the particles, so a list still valid would be rebuilt for it alone.
+    bool overdue = false;
+    if (step_ % sort_interval_ == 0) {
+        overdue = sort_pending_;
+        sort_pending_ = true;
+    }
+    if (sort_pending_ && (overdue || !verlet_ ||
+                          verlet_->due(cells_.grid().domain(), store_.positions(),
+                                       store_.kinds(), store_.generation()))) {
         resort();
+        sort_pending_ = false;
+    }
     dt_ = std::min(dt_, end_time_ - time_);
     globals_["dt"] = dt_;
     globals_["time"] = time_;
@@ -822,6 +834,7 @@ void Simulation::write_checkpoint() {
     e.put("build", build_id());
     e.put("parameters", resumable_parameters());
     carried(StateSave{e}, *this);
+    e.put("sort_pending", std::uint8_t(sort_pending_));
     e.put("next_id", store_.next_id());
     put_map(e, "globals", globals_);
     put_map(e, "dt_limits", dt_limits_);
@@ -909,6 +922,10 @@ void Simulation::restore_checkpoint() {
         std::memcpy(fld.raw(), img.bytes.data(), img.bytes.size());
     }
     carried(StateLoad{e}, *this);
+    std::uint8_t pending = 0;
+    if (e.has("sort_pending")) // (an earlier build's checkpoint: none pending)
+        e.get("sort_pending", pending);
+    sort_pending_ = pending != 0;
     get_map(e, "globals", globals_, true);
     get_map(e, "dt_limits", dt_limits_, false);
     std::vector<std::uint64_t> counts;

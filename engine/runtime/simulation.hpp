@@ -206,6 +206,7 @@ private:
     std::string neighbor_list_ = "cells";
     double sample_interval_ = 0.1;
     std::int64_t sort_interval_ = 10;
+    bool sort_pending_ = false; ///< a re-sort waits for the neighbour list's rebuild (one_step)
     double time_ = 0, dt_ = 0, dt_initial_ = 0;
     std::int64_t step_ = 0;
     double next_output_ = 0, next_sample_ = 0, last_output_time_ = -1;

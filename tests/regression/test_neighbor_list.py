@@ -117,9 +117,15 @@ tight = out_dir("nl_debris_tight")
 run(debris + verlet + ["--set", "case.neighbor_skin=0.01", "--threads", "2", "--out", tight])
 rb = run_json(tight)["neighbor_list"]["rebuilds"]
 rb0 = run_json(runs["t2"])["neighbor_list"]["rebuilds"]
-c.check(rb0 >= 15 and rb > 2 * rb0, f"a skin of 0.01 radius: {rb} rebuilds in 150 steps, {rb0} "
-                                    "with the default 0.1 (at each of the 15 re-sorts): particles "
-                                    "moved more than half the skin")
+c.check(rb > 2 * rb0, f"a skin of 0.01 radius: {rb} rebuilds in 150 steps, {rb0} with the "
+                      "default 0.1: particles moved more than half the skin")
+# A re-sort (due every 10 steps) waits for a step whose start rebuilds the list, at most one
+# more interval: at least 150 / 20 of them, each followed by a rebuild, and fewer rebuilds than
+# with a re-sort every 10 steps regardless (the rule before, tried: 15 re-sorts, 15 rebuilds).
+sorts = run_json(runs["t2"])["profile"]["engine.sort"]["calls"]
+c.check(7 <= sorts < 15 and sorts <= rb0 < 15,
+        f"the lists' re-sorts wait for their rebuilds: {sorts} re-sorts and {rb0} rebuilds in "
+        "150 steps (a re-sort every 10 steps: 15 and 15)")
 
 # Resume between rebuilds: the dam break, 400 steps at once against 308 + --resume 92, with a
 # skin of 0.3 radius and a re-sort every 50 steps, so that the list of step 300 is still in use
