@@ -7,7 +7,17 @@
 //   normal     F_n = -alpha k_n sgn(u)|u|^(3/2) n  (law "hertz"; u = d - d0, opening positive;
 //                                                    k_n the contact's (4/3) E* sqrt(dp/4))
 //              F_n = -alpha K_n u n                (law "linear"; K_n = lambda_K E dp)
-//   tangential F_t = -alpha r k_n |xi|^(1/2) xi     (hertz)   or  -alpha r K_n xi  (linear)
+//              F_n = -alpha k_n A_b u n            (law "joint", the default: a joint's normal
+//                                                    stiffness per area k_n, Pa/m, times the
+//                                                    bond's share of the interface A_b = dp^2)
+//   tangential F_t = -alpha r k_n |xi|^(1/2) xi     (hertz)   or  -alpha r K_n xi  (linear;
+//                                                    joint: r K_n = k_s A_b)
+// [choice] With the joint law (3DEC's Coulomb-slip joint, PFC's parallel bond: stiffness per
+// area times area) an interface of area A has N_b A_b = A whatever dp, so its stiffness
+// (k_n A, k_s A), strength (sigma_t0 A, c0 A) and softening (u_ult) are the same at any
+// resolution. With the Hertz law an interface stiffens as dp^-1.5 under refinement (N_b ~ dp^-2,
+// k_n ~ sqrt(dp)), with the linear law as dp^-1 (K_n = lambda_K E dp); their strengths are
+// the joint's.
 // [choice] The bond's geometry is kept in total form, in the lattice frame of block A (the lower
 // id, as the contact's): its axis n is its rest direction turned with A (fixed for the
 // foundation), the normal displacement u = dx . n - d0 and the tangential displacement
@@ -46,7 +56,10 @@
 
 namespace sabo {
 
-enum class BondLaw : std::uint8_t { hertz, linear };
+enum class BondLaw : std::uint8_t { hertz, linear, joint };
+
+/// A spring linear in its displacement (the linear and joint laws) or of Hertz's power 3/2.
+inline bool linear_spring(BondLaw law) { return law != BondLaw::hertz; }
 
 /// Why a bond broke.
 enum class BreakMode : std::uint8_t { none = 0, tension = 1, shear = 2 };
@@ -54,9 +67,9 @@ enum class BreakMode : std::uint8_t { none = 0, tension = 1, shear = 2 };
 struct BondParams {
     BondLaw law = BondLaw::hertz;
     double alpha = 1;
-    double kn = 0;         ///< hertz: N/m^1.5; linear: N/m (lambda_K E dp)
+    double kn = 0;         ///< hertz: N/m^1.5; linear: N/m (lambda_K E dp); joint: N/m (k_n A_b)
     double kn_contact = 0; ///< the contact's Hertz k_n, for the compressive stress
-    double shear_ratio = 2.0 / 7.0;
+    double shear_ratio = 2.0 / 7.0; ///< tangential / normal stiffness (joint: k_s / k_n)
     double area = 0; ///< dp^2
     double sigma_t0 = 0, c0 = 0, tan_phi = 0, u_ult = 0;
     bool softening = false;
@@ -68,7 +81,7 @@ struct Spring1d {
     double f = 0, k = 0;
 };
 inline Spring1d bond_spring(BondLaw law, double k, double x) {
-    if (law == BondLaw::linear)
+    if (linear_spring(law))
         return {-k * x, k};
     const double s = std::sqrt(std::abs(x));
     return {-k * x * s, 1.5 * k * s};
@@ -77,7 +90,7 @@ inline Spring1d bond_spring(BondLaw law, double k, double x) {
 inline double bond_spring_inverse(BondLaw law, double k, double f) {
     if (!(k > 0))
         return 0;
-    return law == BondLaw::linear ? f / k : std::pow(f / k, 2.0 / 3.0);
+    return linear_spring(law) ? f / k : std::pow(f / k, 2.0 / 3.0);
 }
 
 /// One bond's force on k and its state after the evaluation.
@@ -158,7 +171,7 @@ inline BondForce bond_force(const BondParams& p, const Vec3d& dx, const Vec3d& n
 inline double bond_time(const BondParams& p, double u, double xi, double mstar) {
     const double kt = p.alpha * p.shear_ratio * p.kn;
     double kn_tan = 0, kt_tan = 0;
-    if (p.law == BondLaw::linear) {
+    if (linear_spring(p.law)) {
         kn_tan = p.alpha * p.kn;
         kt_tan = kt;
     } else {

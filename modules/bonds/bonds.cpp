@@ -77,21 +77,32 @@ public:
         // mode literal, which makes no bond (the keys are then checked but unused).
         const std::optional<double> required =
             literal_ ? std::optional<double>(0.0) : std::optional<double>();
-        p_.law = s.choice("law", {"hertz", "linear"}, "hertz") == "linear" ? BondLaw::linear
-                                                                           : BondLaw::hertz;
+        const std::string law = s.choice("law", {"joint", "hertz", "linear"}, "joint");
+        p_.law = law == "joint"    ? BondLaw::joint
+                 : law == "linear" ? BondLaw::linear
+                                   : BondLaw::hertz;
         stiffness_factor_ =
             s.number("stiffness_factor",
                      Range::gt(0).because("linear law: K_n = stiffness_factor E dp"), 1.0);
         p_.shear_ratio = s.number(
             "shear_ratio", Range::gt(0).because("tangential / normal bond stiffness"), 2.0 / 7.0);
+        // The joint law's stiffnesses per area (Pa/m); without them, from the blocks (params()).
+        joint_kn_ = s.number("kn", Range::gt(0).because("joint law: normal stiffness, Pa/m"),
+                             std::optional<double>(0.0));
+        joint_ks_ = s.number("ks", Range::gt(0).because("joint law: shear stiffness, Pa/m"),
+                             std::optional<double>(0.0));
         p_.sigma_t0 = s.number(
             "sigma_t0", Range::gt(0).because("tensile strength of the intact bond, Pa"), required);
         p_.c0 = s.number("c0", Range::ge(0).because("cohesion of the intact bond, Pa"), required);
         const double phi =
             s.number("phi_b_deg", Range::ge(0).lt(90).because("friction angle, degrees"), 30.0);
         p_.tan_phi = std::tan(phi * M_PI / 180);
-        p_.u_ult = s.number("u_ult", Range::gt(0).because("plastic slip at which a bond breaks, m"),
-                            0.1 * dp_);
+        // Default: 0.1 dp (hertz, linear); the joint law's must not depend on dp: L / 30 of the
+        // blocks' size L along the bond (the 0.1 dp of the coarse pier, whose blocks are 3 dp).
+        u_ult_given_ = s.number("u_ult",
+                                Range::gt(0).because("plastic slip at which a bond breaks, m"),
+                                std::optional<double>(0.0));
+        p_.u_ult = u_ult_given_ > 0 ? u_ult_given_ : 0.1 * dp_;
         p_.softening = s.boolean("softening", false);
         p_.beta = s.number("damping", Range::ge(0).because("fraction of critical damping"), 0.1);
         p_.area = dp_ * dp_;
@@ -191,13 +202,21 @@ public:
             for (const auto& b : bonds_)
                 if (b.structure == int(s))
                     ++(b.b < 0 ? foundation : between);
-            const double kn = law_for(int(s)).kn;
+            // The first bond of the structure for the stiffness the log shows.
+            const auto first = std::find_if(bonds_.begin(), bonds_.end(),
+                                            [&](const Bond& b) { return b.structure == int(s); });
+            const double kn = first == bonds_.end() ? 0.0 : params(*first).kn;
+            const char* name = p_.law == BondLaw::joint    ? "joint"
+                               : p_.law == BondLaw::linear ? "linear"
+                                                           : "hertz";
             log::info("bonds: structure '{}': {} bonds between its {} blocks, {} to the "
-                      "foundation; alpha {}, {} law, k_n {:.4g} {}, breaks in tension at {:.4g} "
-                      "N ({:.3g} dp opening), shear cohesion {:.4g} N per bond",
-                      S.name, between, S.bodies, foundation, p_.alpha,
-                      p_.law == BondLaw::hertz ? "hertz" : "linear", kn,
+                      "foundation; alpha {}, {} law, k_n {:.4g} {} a bond{}, breaks in tension at "
+                      "{:.4g} N ({:.3g} dp opening), shear cohesion {:.4g} N per bond",
+                      S.name, between, S.bodies, foundation, p_.alpha, name, kn,
                       p_.law == BondLaw::hertz ? "N/m^1.5" : "N/m",
+                      p_.law == BondLaw::joint
+                          ? fmt::format(" ({:.4g} Pa/m times {:.3g} m^2)", kn / p_.area, p_.area)
+                          : std::string(),
                       p_.alpha * p_.sigma_t0 * p_.area,
                       bond_spring_inverse(p_.law, kn, p_.sigma_t0 * p_.area) / dp_,
                       p_.alpha * p_.c0 * p_.area);
@@ -362,8 +381,35 @@ private:
         const auto& S = sys_->structures[b.structure];
         const ContactLaw& c = b.b < 0 ? sys_->wall_laws[b.structure] : law_for(b.structure);
         p.kn_contact = c.kn;
-        p.kn = p_.law == BondLaw::hertz ? c.kn : stiffness_factor_ * S.E * dp_;
+        if (p_.law == BondLaw::joint) {
+            const auto [kn, ks] = joint_stiffness(b);
+            p.kn = kn * p.area;
+            p.shear_ratio = ks / kn;
+            if (!(u_ult_given_ > 0))
+                p.u_ult = block_size(b) / 30;
+        } else {
+            p.kn = p_.law == BondLaw::hertz ? c.kn : stiffness_factor_ * S.E * dp_;
+        }
         return p;
+    }
+
+    /// The size of a bond's blocks along its axis: its structure's box over its split.
+    double block_size(const Bond& b) const {
+        const auto& S = sys_->structures[b.structure];
+        int axis = 0;
+        b.n0.cwiseAbs().maxCoeff(&axis);
+        return (S.hi[axis] - S.lo[axis]) / double(S.split[std::size_t(axis)]);
+    }
+
+    /// The joint law's normal and shear stiffness per area (Pa/m) of a bond: [bonds] kn and ks,
+    /// or by default those of the blocks it joins: two half-blocks of length L in series, L the
+    /// blocks' size along the bond's axis (its structure's box over its split), k_n = E / L,
+    /// and k_s = k_n / (2 (1 + nu)) (G / E). A bond to the foundation takes its block's.
+    std::pair<double, double> joint_stiffness(const Bond& b) const {
+        const auto& S = sys_->structures[b.structure];
+        const double kn = joint_kn_ > 0 ? joint_kn_ : S.E / block_size(b);
+        const double ks = joint_ks_ > 0 ? joint_ks_ : kn / (2 * (1 + S.nu));
+        return {kn, ks};
     }
 
     /// Bonds between particles (1 + 1e-3) dp apart or closer at t = 0, in a fixed order (k in
@@ -566,6 +612,8 @@ private:
     Simulation* sim_ = nullptr;
     BlockSystem* sys_ = nullptr;
     double dp_ = 0, cfl_ = 0.2, stiffness_factor_ = 1;
+    double joint_kn_ = 0, joint_ks_ = 0; ///< [bonds] kn, ks (Pa/m); 0: from the blocks
+    double u_ult_given_ = 0;             ///< [bonds] u_ult (m); 0: the law's default
     BondParams p_;
     bool literal_ = false, to_foundation_ = false, first_logged_ = false;
     std::vector<char> bonded_; ///< per structure

@@ -54,7 +54,9 @@ max = [{floor[1]}, {floor[3]}, 0.5]
 walls = ["z-"]
 '''
     if "bonds" in modules:
-        text += f"[bonds]\nsigma_t0 = {SIGMA_T0}\nc0 = {C0}\n" + bonds
+        # The Hertz law unless the test names one: the bounds below were derived for it.
+        law = "" if "law =" in bonds else 'law = "hertz"\n'
+        text += f"[bonds]\nsigma_t0 = {SIGMA_T0}\nc0 = {C0}\n" + law + bonds
     for s in structures:
         text += "[[structure]]\n" + (material or f"density = 2400.0\nE = {E}\nnu = {NU}\n") + s + "\n"
     text += loads + extra
@@ -132,6 +134,37 @@ for alpha, rate in ((0.4, 1000.0), (1.0, 2500.0)):
     c.check(abs(got / expect - 1) < 0.02 and modes == {2},
             f"shear alpha {alpha}: break load {got:.1f} N vs N_b alpha c0 dp^2 = {expect:.1f} N "
             f"({100 * (got / expect - 1):+.2f} %, within 2 %), break modes {sorted(modes)} (2 = shear)")
+
+# --- The joint law (per area, the default): the same two blocks pulled apart and sheared at
+# dp and dp/2 (25 and 100 bonds across the face) break at the same load, sigma_t0 A and c0 A
+# of the face's area A = 0.01 m^2: each bond carries k A_b (k_n = E / L = 1e9 Pa/m here) and
+# strengths times A_b, so the interface is the same joint at both dp (its vibration period
+# pi sqrt(M / (k_n A)) too). Bounds: 2 % against the strength as above; 1 % between the two
+# dp, which only the ramp's sampling by two time steps separates.
+A_FACE = 0.01
+joint = {}
+for dp in (DP, DP / 2):
+    pull = bond_case(f"joint_pull_{dp}", [PAIR], load((0, 0, 0), (-5000.0, 0, 0)) +
+                     load((1, 0, 0), (5000.0, 0, 0)), 'alpha = 1.0\nlaw = "joint"\n',
+                     end=1.1 * SIGMA_T0 * A_FACE / 5000.0, dp=dp)
+    shear = bond_case(f"joint_shear_{dp}", [PAIR],
+                      load((0, 0, 0), (0, 0, -2500.0), point=FACE) +
+                      load((1, 0, 0), (0, 0, 2500.0), point=FACE),
+                      f'alpha = 1.0\nlaw = "joint"\nu_ult = {1e-4 * DP}\n',
+                      end=1.1 * C0 * A_FACE / 2500.0, dp=dp)
+    mp, ms = run_json(pull)["metrics"], run_json(shear)["metrics"]
+    joint[dp] = (5000.0 * mp["first_break_time"], 2500.0 * ms["first_break_time"],
+                 mp["bonds"]["s"]["bonds"], mp["broken_bonds"], ms["broken_bonds"])
+for dp, (fp, fs, nb, bp, bs) in joint.items():
+    c.check(abs(fp / (SIGMA_T0 * A_FACE) - 1) < 0.02 and abs(fs / (C0 * A_FACE) - 1) < 0.02 and
+            bp == nb and bs > 0,
+            f"joint law, dp {dp}: {nb} bonds across the face; pulled apart at {fp:.1f} N (sigma_t0 "
+            f"A = {SIGMA_T0 * A_FACE:.0f} N, all {bp} broken), sheared through at {fs:.1f} N (c0 A = "
+            f"{C0 * A_FACE:.0f} N)")
+(p1, s1, *_), (p2, s2, *_) = joint[DP], joint[DP / 2]
+c.check(abs(p2 / p1 - 1) < 0.01 and abs(s2 / s1 - 1) < 0.01,
+        f"joint law: the same break loads at dp {DP} and {DP / 2}: pull {p1:.1f} / {p2:.1f} N "
+        f"({100 * (p2 / p1 - 1):+.2f} %), shear {s1:.1f} / {s2:.1f} N ({100 * (s2 / s1 - 1):+.2f} %)")
 
 # --- Shear under compression sigma_N: N_b dp^2 (alpha c0 + sigma_N tan phi_b). A block bonded
 # to the floor (the foundation does not turn, so no couple can turn the sheared pair over),

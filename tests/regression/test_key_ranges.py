@@ -117,6 +117,8 @@ BAD = [
     (dbmesh, "[[boundary.mesh]]", "scale", "0.0", "> 0"),
     (dbmesh, "[[boundary.mesh]]", "layers", "21", "in [0, 20]"),
     (valley, "[blocks]", "search_travel", "0.2", "in [0, 0.116"),
+    (bonded, "[bonds]", "kn", "-1.0", "> 0"),
+    (bonded, "[bonds]", "ks", "0.0", "> 0"),
     (bonded, "[[structure]]", "density", "0.0", "> 0"),
     (bonded, "[[structure]]", "E", "-1.0", "> 0"),
     (bonded, "[[structure]]", "nu", "0.5", "in [0, 0.5)"),

@@ -163,3 +163,97 @@ TEST_CASE("the bond law is objective: a turned bond gives the turned force and p
     CHECK((R * a.xi_p - b.xi_p).norm() <= 1e-12 * a.xi_p.norm());
     CHECK(b.up == doctest::Approx(a.up).epsilon(1e-12));
 }
+
+namespace {
+/// The force of an interface of side L (area L^2) made of (L / dp)^2 bonds of one lattice
+/// face, each of area dp^2, at an opening u (along kN) and a slip s (across it), all bonds
+/// alike (a uniform opening), with the committed plastic state `st` of each bond updated.
+struct Interface {
+    double L, dp;
+    BondLaw law;
+    int bonds() const { return int(std::lround(L / dp)) * int(std::lround(L / dp)); }
+    BondParams params() const {
+        BondParams p;
+        p.law = law;
+        p.alpha = 1;
+        p.area = dp * dp;
+        p.sigma_t0 = 2e5;
+        p.c0 = 1e5;
+        p.tan_phi = std::tan(30 * M_PI / 180);
+        p.beta = 0;
+        if (law == BondLaw::joint) {
+            p.kn = 4e9 * p.area; // k_n = 4e9 Pa/m
+            p.shear_ratio = 0.4; // k_s = 1.6e9 Pa/m
+            p.u_ult = 2e-3;      // a length of the joint, not of dp
+        } else {                 // the contact's Hertz k_n for E* = 4.4e9: (4/3) E* sqrt(dp/4)
+            p.kn = 4.0 / 3 * 4.4e9 * std::sqrt(dp / 4);
+            p.shear_ratio = 2.0 / 7;
+            p.u_ult = 0.1 * dp;
+        }
+        p.kn_contact = p.kn;
+        return p;
+    }
+    BondForce one(double u, double s, const BondForce& st) const {
+        return bond_force(params(), (kD0 + u) * kN + s * Vec3d::UnitY(), kN, kD0, Vec3d::Zero(),
+                          kM / bonds(), st.xi_p, st.up);
+    }
+};
+} // namespace
+
+TEST_CASE("joint law: an interface's force-opening and force-slip curves are the same at any dp") {
+    // An interface of 0.12 m x 0.12 m at dp 0.04, 0.02, 0.01 (9, 36, 144 bonds): with the joint
+    // law each bond carries k A_b and strengths times A_b, so the interface's force at each
+    // opening and slip, its break opening and its slip at the cap are those of one joint of
+    // area L^2 (to round-off: the bound 1 % is the issue's; they agree to 1e-12). The Hertz
+    // law's interface stiffens as dp^-1.5 (N_b ~ dp^-2, k_n ~ sqrt(dp)): its force at one
+    // opening doubles and more from dp 0.04 to 0.01 (dp^-1.5: 8x), which the same check catches.
+    const double L = 0.12;
+    auto opening_curve = [&](const Interface& f) {
+        std::vector<double> F;
+        for (int k = 1; k <= 40; ++k) {
+            const double u = 2e-5 * k / 40; // up to past the break (sigma_t0 / k_n = 5e-5)
+            const BondForce b = f.one(u, 0, BondForce{});
+            F.push_back(b.broken == BreakMode::none ? -b.f.dot(kN) * f.bonds() : -1.0);
+        }
+        for (int k = 1; k <= 10; ++k) {
+            const BondForce b = f.one(5e-5 * (1 + 0.01 * k), 0, BondForce{});
+            F.push_back(b.broken == BreakMode::tension ? 1.0 : 0.0);
+        }
+        return F;
+    };
+    auto slip_curve = [&](const Interface& f) {
+        // Slip ramped in small steps with the plastic state carried: elastic up to the cap
+        // c0 A (at c0 / k_s = 6.25e-5 m), then plastic up to u_ult, where it breaks.
+        std::vector<double> F;
+        BondForce st;
+        for (int k = 1; k <= 400; ++k) {
+            const double s = 6e-6 * k;
+            const BondForce b = f.one(0, s, st);
+            F.push_back(b.broken == BreakMode::none ? -b.f.dot(Vec3d::UnitY()) * f.bonds() : -1.0);
+            if (b.broken != BreakMode::none)
+                break;
+            st = b;
+        }
+        return F;
+    };
+    const Interface ref{L, 0.04, BondLaw::joint};
+    const auto open0 = opening_curve(ref), slip0 = slip_curve(ref);
+    CHECK(open0.front() == doctest::Approx(4e9 * L * L * 5e-7).epsilon(1e-9)); // k_n A u
+    CHECK(slip0.size() > 300); // breaks in shear past u_ult = 2e-3 (at 2.06e-3 m of slip)
+    for (double dp : {0.02, 0.01}) {
+        const Interface f{L, dp, BondLaw::joint};
+        const auto open = opening_curve(f), slip = slip_curve(f);
+        REQUIRE(open.size() == open0.size());
+        REQUIRE(slip.size() == slip0.size());
+        for (std::size_t k = 0; k < open.size(); ++k)
+            CHECK(open[k] == doctest::Approx(open0[k]).epsilon(0.01));
+        for (std::size_t k = 0; k < slip.size(); ++k)
+            CHECK(slip[k] == doctest::Approx(slip0[k]).epsilon(0.01));
+    }
+    // The Hertz law's interface at one opening (below its break) is not the same at dp/4.
+    const Interface h0{L, 0.04, BondLaw::hertz}, h1{L, 0.01, BondLaw::hertz};
+    const double u = 1e-6;
+    const double f0 = -h0.one(u, 0, BondForce{}).f.dot(kN) * h0.bonds();
+    const double f1 = -h1.one(u, 0, BondForce{}).f.dot(kN) * h1.bonds();
+    CHECK(f1 / f0 == doctest::Approx(8.0).epsilon(1e-9));
+}
