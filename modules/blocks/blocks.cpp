@@ -336,11 +336,12 @@ private:
                 ++searches_;
             } else {
 #ifdef SABO_CHECKED
-                // The checked build searches anyway: every pair a search finds in reach now
-                // must be among the kept candidates.
+                // The checked build searches anyway: every pair a search finds closer than the
+                // search's reach less twice the largest travel since must be a kept candidate.
                 ContactTables fresh = ct;
                 search(fresh);
-                check_kept(ct, fresh, id, slots);
+                check_kept(ct, fresh, bodies, slots, bid, c.read<Vec3d>(arm_), c.read<Vec3d>(pos_),
+                           id, kReach * dp_ - 2 * travel_since_search(ct, bodies, slots, off));
 #endif
             }
             return;
@@ -415,14 +416,22 @@ private:
     }
 
 #ifdef SABO_CHECKED
-    /// Every candidate of `fresh` (a search now) within reach (near: about to touch) is in
-    /// `kept` (the candidates of the last search), or the run stops naming the pair.
+    /// Every candidate of `fresh` (a search now) closer than `covered` (m) is in `kept` (the
+    /// candidates of the last search), or the run stops naming the pair.
     static void check_kept(const ContactTables& kept, const ContactTables& fresh,
-                           std::span<const ParticleId> id, std::span<const Index> slots) {
+                           const std::vector<Body>& bodies, std::span<const Index> slots,
+                           std::span<const std::int32_t> bid, std::span<const Vec3d> arm,
+                           std::span<const Vec3d> pos, std::span<const ParticleId> id,
+                           double covered) {
         for (std::uint32_t s = 0; s < slots.size(); ++s)
             for (int q = 0; q < fresh.ncand[s]; ++q) {
                 const Candidate& f = fresh.cand[fresh.at(s, q)];
-                if (!f.g.near())
+                // The separation as the search formed it (with the image it found).
+                const Index k = slots[s];
+                const Vec3d xk = bodies[std::size_t(bid[k])].R + arm[k];
+                const Vec3d xl = f.body < 0 ? pos[f.partner]
+                                            : Vec3d(bodies[std::size_t(f.body)].R + arm[f.partner]);
+                if (!((xk - xl + f.shift).norm() < covered * (1 - 1e-9)))
                     continue;
                 bool in = false;
                 for (int r = 0; r < kept.ncand[s] && !in; ++r)
@@ -430,8 +439,9 @@ private:
                 if (!in)
                     throw Error("blocks: the contact candidates kept since their search miss the "
                                 "pair of particles " +
-                                std::to_string(id[slots[s]]) + " and " +
-                                std::to_string(f.partner_id) + ", which are in reach");
+                                std::to_string(id[k]) + " and " + std::to_string(f.partner_id) +
+                                ", " + std::to_string((xk - xl + f.shift).norm()) +
+                                " m apart, which they cover");
             }
     }
 #endif

@@ -10,10 +10,8 @@
 
 namespace sabo::blocks {
 
-namespace {
-/// Largest distance of a block point from where the candidates were found (found_at).
-double largest_travel(const ContactTables& ct, const std::vector<Body>& bodies,
-                      std::span<const Index> index, std::span<const Vec3d> offset) {
+double travel_since_search(const ContactTables& ct, const std::vector<Body>& bodies,
+                           std::span<const Index> index, std::span<const Vec3d> offset) {
     double d2 = 0;
     for (const Body& b : bodies) {
         const Eigen::Matrix3d Q = b.q.toRotationMatrix();
@@ -22,6 +20,8 @@ double largest_travel(const ContactTables& ct, const std::vector<Body>& bodies,
     }
     return std::sqrt(d2);
 }
+
+namespace {
 /// The springs in use (each row's first count entries) from one table to another of the same
 /// rows: the rest of a row is never read, and copying it moved the whole table (48 entries a
 /// row) twice a half-step.
@@ -42,7 +42,7 @@ bool search_due(const ContactTables& ct, std::uint64_t generation, const std::ve
                 std::span<const Index> index, std::span<const Vec3d> offset, double travel) {
     return travel == 0 || !ct.found || ct.found_generation != generation ||
            ct.found_at.size() != index.size() ||
-           largest_travel(ct, bodies, index, offset) > travel;
+           travel_since_search(ct, bodies, index, offset) > travel;
 }
 
 void found(ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,

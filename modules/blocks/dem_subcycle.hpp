@@ -16,14 +16,19 @@ namespace sabo::blocks {
 /// With the DEM sub-cycle, the largest travel of a block point in one step (in dp; the travel
 /// limit of the step).
 inline constexpr double kTravel = 0.2;
-/// The candidates are the pairs within sqrt(3) dp at their search. blocks.contacts searches
-/// again before a half-step once a block point has travelled more than [blocks] search_travel
-/// dp from where they were found (or the store was re-sorted): with at most kTravel dp more in
-/// the step, two points have closed in by at most 2 (search_travel + kTravel) dp, so every pair
-/// within (1 + kApproach) dp, touching or about to, is still a candidate while search_travel is
-/// at most kSearchTravelMax. 0: a search before every half-step.
-inline constexpr double kSearchTravel = 0.1;
-inline constexpr double kSearchTravelMax = 0.5 * (1.7320508075688772 - 1 - kApproach) - kTravel;
+/// The candidates are the pairs within kReach = sqrt(3) dp at their search. blocks.contacts
+/// searches again before a half-step once a block point has travelled more than [blocks]
+/// search_travel dp from where they were found (or the store was re-sorted): with at most
+/// kTravel dp more in the step, two points have closed in by at most 2 (search_travel +
+/// kTravel) dp, so every pair within kReach - 2 (search_travel + kTravel) dp stays a candidate
+/// through the step: 1.29 dp with the default 0.02, against 1.33 dp when the candidates were
+/// searched before every half-step (search_travel = 0). A pair of lattice particles can touch
+/// up to sqrt(3) dp apart (an overlap across a face's corner, of a small shared-face weight),
+/// so the default stays small; at most kSearchTravelMax keeps every pair within
+/// (1 + kApproach) dp. 0: a search before every half-step.
+inline constexpr double kReach = 1.7320508075688772;
+inline constexpr double kSearchTravel = 0.02;
+inline constexpr double kSearchTravelMax = 0.5 * (kReach - 1 - kApproach) - kTravel;
 static_assert(kSearchTravel <= kSearchTravelMax);
 /// A touching pair (within dp) is covered while neither point travelled more than half of
 /// (sqrt(3) - 1) dp since the search: past it the sub-cycle stops with an error.
@@ -34,6 +39,9 @@ inline constexpr double kCovered = 0.5 * (1.7320508075688772 - 1);
 /// they were found (a travel of 0: always).
 bool search_due(const ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
                 std::span<const Index> index, std::span<const Vec3d> offset, double travel);
+/// The largest distance of a block point from where the candidates were found (m).
+double travel_since_search(const ContactTables& ct, const std::vector<Body>& bodies,
+                           std::span<const Index> index, std::span<const Vec3d> offset);
 /// After a search: the points where the candidates were found.
 void found(ContactTables& ct, std::uint64_t generation, const std::vector<Body>& bodies,
            std::span<const Index> index, std::span<const Vec3d> offset);

@@ -93,7 +93,8 @@ for theta_deg, mu in ((30.0, 0.3), (20.0, 0.25), (30.0, 0.7)):
                 "after 0.1 s, < 1e-3 dp)")
 
 # --- The DEM sub-cycle keeps the contact candidates from search to search ([blocks]
-# search_travel, 0.1 dp): the 30 deg, mu 0.3 slope sub-cycled slides as the law says, with its
+# search_travel, here 0.1 dp, the default 0.02): the 30 deg, mu 0.3 slope sub-cycled slides as
+# the law says, with its
 # candidates searched again as it travels, and as when they are searched before every half-step
 # (search_travel = 0; the two differ only in the order of a row's candidates, so in the last
 # bits of the sums). Break tried: without the travel test (a search only after a re-sort) the
