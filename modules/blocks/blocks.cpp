@@ -416,13 +416,26 @@ private:
     }
 
 #ifdef SABO_CHECKED
-    /// Every candidate of `fresh` (a search now) closer than `covered` (m) is in `kept` (the
-    /// candidates of the last search), or the run stops naming the pair.
+    /// Every kept candidate (of the last search) names its partner by the store's current
+    /// order, and every candidate of `fresh` (a search now) closer than `covered` (m) is among
+    /// them; otherwise the run stops naming the pair.
     static void check_kept(const ContactTables& kept, const ContactTables& fresh,
                            const std::vector<Body>& bodies, std::span<const Index> slots,
                            std::span<const std::int32_t> bid, std::span<const Vec3d> arm,
                            std::span<const Vec3d> pos, std::span<const ParticleId> id,
                            double covered) {
+        for (std::uint32_t s = 0; s < slots.size(); ++s)
+            for (int q = 0; q < kept.ncand[s]; ++q) {
+                // A kept candidate still names its partner by the store's current order.
+                const Candidate& c = kept.cand[kept.at(s, q)];
+                if (id[c.partner] != c.partner_id ||
+                    (c.body >= 0 && slots[c.partner_slot] != c.partner))
+                    throw Error("blocks: a kept contact candidate of particle " +
+                                std::to_string(id[slots[s]]) + " names its partner " +
+                                std::to_string(c.partner_id) + " by index " +
+                                std::to_string(c.partner) + ", which is now particle " +
+                                std::to_string(id[c.partner]));
+            }
         for (std::uint32_t s = 0; s < slots.size(); ++s)
             for (int q = 0; q < fresh.ncand[s]; ++q) {
                 const Candidate& f = fresh.cand[fresh.at(s, q)];

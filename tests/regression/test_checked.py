@@ -15,7 +15,13 @@ during a step; with AddressSanitizer and UBSan) runs real time steps:
 Breaks seen: the first run of this test found blocks.sum reading struct:blocks.bodies (each
 body's slot range) without declaring it, and failed the floating block, bonded column, pier and
 valley runs with "node 'blocks.sum' reads 'struct:blocks.bodies' without declaring it"; the
-declaration fixed them. Without the checks (the release build) the plugin's four bodies run
+declaration fixed them. The DEM sub-cycle's kept contact candidates are compared with a
+fresh search at each half-step that keeps them: with the default search_travel 0.1 dp the
+coarse valley stopped at step 12 (a dam-terrain pair had come within sqrt(3) dp since the
+search: the default became 0.02 dp and the check requires what the travel guarantees), and
+without the re-sort test in search_due the bonded column and the coarse valley stopped at
+step 10 ("a kept contact candidate ... names its partner ... by index ..., which is now
+particle ..."). Without the checks (the release build) the plugin's four bodies run
 to the end unnoticed: tests/unit/test_graph.cpp runs the same four faults in both builds and
 requires exactly that."""
 import os
