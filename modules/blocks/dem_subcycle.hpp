@@ -31,8 +31,8 @@ inline constexpr double kSearchTravel = 0.02;
 inline constexpr double kSearchTravelMax = 0.5 * (kReach - 1 - kApproach) - kTravel;
 static_assert(kSearchTravel <= kSearchTravelMax);
 /// A touching pair (within dp) is covered while neither point travelled more than half of
-/// (sqrt(3) - 1) dp since the search: past it the sub-cycle stops with an error.
-inline constexpr double kCovered = 0.5 * (1.7320508075688772 - 1);
+/// (kReach - 1) dp since the search: past it the sub-cycle stops with an error.
+inline constexpr double kCovered = 0.5 * (kReach - 1);
 
 /// Whether blocks.contacts must search the candidates before this half-step: none found yet,
 /// the store re-sorted since (generation), or a block point more than `travel` (m) from where
