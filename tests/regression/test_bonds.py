@@ -288,6 +288,21 @@ for law, alpha in (("hertz", 1.0), ("hertz", 0.4), ("linear", 1.0)):
             f"bar ({law}, alpha {alpha}) under {P:.0f} N: stretch {stretch:.4e} m vs 3 u = {3 * u:.4e} m "
             f"({100 * (stretch / (3 * u) - 1):+.2f} %, within 5 %)")
 
+# The joint law: the same bar at dp and dp/2 stretches by 3 P / (alpha k_n A) with the default
+# k_n = E / L of its 0.1 m blocks over the face's A = 0.01 m^2, the same at both dp (a bond
+# stiffness without its area A_b = dp^2 would make the dp/2 bar 4x stiffer). 5 % as above.
+for dp in (DP, DP / 2):
+    P = 0.2 * SIGMA_T0 * 0.01
+    u = P / ((E / 0.1) * 0.01)
+    d = bond_case(f"bar_joint_{dp}", [BAR], load((0, 0, 0), force=(-P, 0, 0)) +
+                  load((3, 0, 0), force=(P, 0, 0)), 'alpha = 1.0\nlaw = "joint"\n', end=0.2, dp=dp)
+    b0, b3 = block(d, 0), block(d, 3)
+    late = b0["time_s"] >= 0.15
+    stretch = np.mean((b3["x_m"] - b0["x_m"])[late]) - 0.3
+    c.check(abs(stretch / (3 * u) - 1) < 0.05,
+            f"bar (joint, dp {dp}) under {P:.0f} N: stretch {stretch:.4e} m vs 3 P / (k_n A) = "
+            f"{3 * u:.4e} m ({100 * (stretch / (3 * u) - 1):+.2f} %, within 5 %)")
+
 # --- A stiff linear bond (K_n = 1000 E dp) is held stable by the bond limit, whatever C_CFL ------
 P = 200.0
 for cfl in (0.2, 0.4):
