@@ -291,6 +291,7 @@ for law, alpha in (("hertz", 1.0), ("hertz", 0.4), ("linear", 1.0)):
 # The joint law: the same bar at dp and dp/2 stretches by 3 P / (alpha k_n A) with the default
 # k_n = E / L of its 0.1 m blocks over the face's A = 0.01 m^2, the same at both dp (a bond
 # stiffness without its area A_b = dp^2 would make the dp/2 bar 4x stiffer). 5 % as above.
+# Tried: --set bonds.kn=4e9 (4 E / L) on the dp/2 bar stretches it 1.5e-5 m, -75 %.
 for dp in (DP, DP / 2):
     P = 0.2 * SIGMA_T0 * 0.01
     u = P / ((E / 0.1) * 0.01)
